@@ -1,0 +1,87 @@
+"""Equivalent agent U <-> UAVs A and B (ch8_eq:rau_rbu, eqn:compvab, eqn:compamab).
+
+A sits at ``+sigma L e`` from U and B at ``-(1 - sigma) L e``, ``e = (cos xi, sin xi)``.
+The inverse maps (`equivalent_agent`, `agent_acceleration`) recover U, xi, omega, alpha
+from the two UAVs. Every function takes (2,)-vectors or (..., 2) arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _unit(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    xi = np.asarray(xi, dtype=float)
+    return np.stack([np.cos(xi), np.sin(xi)], axis=-1), np.stack([-np.sin(xi), np.cos(xi)], axis=-1)
+
+
+def _col(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=float)[..., None]
+
+
+def uav_positions(
+    p_u: np.ndarray, xi: np.ndarray, L: float, sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(p_A, p_B) from U's position and the link angle xi (ch8_eq:rau_rbu)."""
+    e, _ = _unit(xi)
+    p_u = np.asarray(p_u, dtype=float)
+    return p_u + sigma * L * e, p_u - (1.0 - sigma) * L * e
+
+
+def uav_velocities(
+    v_u: np.ndarray, xi: np.ndarray, omega: np.ndarray, L: float, sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(v_A, v_B) from U's velocity, xi and omega (eqn:compvab)."""
+    _, n = _unit(xi)
+    v_u = np.asarray(v_u, dtype=float)
+    w = _col(omega)
+    return v_u + w * sigma * L * n, v_u - w * (1.0 - sigma) * L * n
+
+
+def uav_accelerations(
+    a_u: np.ndarray,
+    xi: np.ndarray,
+    omega: np.ndarray,
+    alpha: np.ndarray,
+    L: float,
+    sigma: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(a_A, a_B) from U's acceleration and the link's xi, omega, alpha (eqn:compamab)."""
+    e, n = _unit(xi)
+    a_u = np.asarray(a_u, dtype=float)
+    w2, al = _col(omega) ** 2, _col(alpha)
+    a_a = a_u + al * sigma * L * n - w2 * sigma * L * e
+    a_b = a_u - al * (1.0 - sigma) * L * n + w2 * (1.0 - sigma) * L * e
+    return a_a, a_b
+
+
+def equivalent_agent(
+    p_a: np.ndarray, v_a: np.ndarray, p_b: np.ndarray, v_b: np.ndarray, sigma: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(p_U, v_U, xi, omega, L_measured) from the two UAVs (inverse of the maps above).
+
+    ``p_U = (1 - sigma) p_A + sigma p_B``, ``xi = atan2(p_A - p_B)``,
+    ``omega = cross(e, v_A - v_B) / |p_A - p_B|``.
+    """
+    p_a, p_b = np.asarray(p_a, dtype=float), np.asarray(p_b, dtype=float)
+    v_a, v_b = np.asarray(v_a, dtype=float), np.asarray(v_b, dtype=float)
+    d = p_a - p_b
+    length = np.hypot(d[..., 0], d[..., 1])
+    xi = np.arctan2(d[..., 1], d[..., 0])
+    dv = v_a - v_b
+    e0, e1 = np.cos(xi), np.sin(xi)
+    omega = (e0 * dv[..., 1] - e1 * dv[..., 0]) / length
+    p_u = (1.0 - sigma) * p_a + sigma * p_b
+    v_u = (1.0 - sigma) * v_a + sigma * v_b
+    return p_u, v_u, xi, omega, length
+
+
+def agent_acceleration(
+    a_a: np.ndarray, a_b: np.ndarray, xi: np.ndarray, L: float, sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(a_U, alpha) from the two UAV accelerations (inverse of `uav_accelerations`)."""
+    a_a, a_b = np.asarray(a_a, dtype=float), np.asarray(a_b, dtype=float)
+    da = a_a - a_b
+    xi = np.asarray(xi, dtype=float)
+    alpha = (np.cos(xi) * da[..., 1] - np.sin(xi) * da[..., 0]) / L
+    return (1.0 - sigma) * a_a + sigma * a_b, alpha

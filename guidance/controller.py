@@ -1,0 +1,236 @@
+"""One guidance cycle: engagement -> laws -> limits -> allocation.
+
+`decide` is the single implementation used by the reference simulator (a batch of runs,
+numpy arrays of shape (N,)) and by the real-time loop (0-d arrays, through `Guidance`).
+Inputs are in the paper frame (X = North, Y = East); SI units and radians. Outputs are the
+commanded and the applied (limited) accelerations of U, the link and both UAVs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from guidance.allocation import equivalent_agent, uav_accelerations
+from guidance.engagement import from_los, relative_state, to_los, wrap
+from guidance.laws import LawSet, update_range_bias
+from guidance.limits import SCHEMES, Envelope, limit_rate, limit_speed
+from guidance.scenarios import Case
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What `decide` needs that does not change during a run."""
+
+    kind: str  # "stationary" | "maneuvering"
+    laws: LawSet
+    envelope: Envelope
+    scheme: str
+    L: float
+    sigma: float
+    xi_d: float
+    a_p_max: float
+    dt: float
+
+    @classmethod
+    def from_case(cls, case: Case, dt: float | None = None) -> Plan:
+        return cls(
+            kind=case.kind,
+            laws=LawSet.build(case.gains, case.law, case.layers),
+            envelope=case.envelope,
+            scheme=case.scheme,
+            L=case.link.L,
+            sigma=case.link.sigma,
+            xi_d=case.link.xi_d,
+            a_p_max=case.a_p_max,
+            dt=case.sim.dt if dt is None else dt,
+        )
+
+    @property
+    def uses_bias(self) -> bool:
+        return self.kind == "maneuvering" and self.laws.integral_range
+
+
+class Decision(NamedTuple):
+    """Every signal of one cycle (arrays of the batch's shape)."""
+
+    r: np.ndarray
+    theta: np.ndarray
+    r_dot: np.ndarray
+    theta_dot: np.ndarray
+    rho: np.ndarray  # LOS error wrap(theta - theta_d) (stationary; theta - theta(0) unused)
+    S1: np.ndarray
+    S_los: np.ndarray  # S2 (stationary) or S3 = theta_dot (maneuvering)
+    S_xi: np.ndarray
+    e_xi: np.ndarray
+    a_ur_cmd: np.ndarray
+    a_ut_cmd: np.ndarray
+    a_ux_cmd: np.ndarray
+    a_uy_cmd: np.ndarray
+    a_ux: np.ndarray  # applied (after acceleration and speed limits)
+    a_uy: np.ndarray
+    alpha_cmd: np.ndarray
+    alpha: np.ndarray  # applied
+    vx_next: np.ndarray  # U's velocity at the end of the held step
+    vy_next: np.ndarray
+    omega_next: np.ndarray
+    a_a: np.ndarray  # (..., 2) UAV A acceleration (eqn:compamab), applied
+    a_b: np.ndarray
+    bias_next: np.ndarray  # integral state of the smooth maneuvering range channel
+    lim_radial: np.ndarray
+    lim_tangential: np.ndarray
+    lim_speed: np.ndarray
+    lim_alpha: np.ndarray
+    lim_omega: np.ndarray
+
+
+def decide(
+    plan: Plan,
+    xu: np.ndarray,
+    yu: np.ndarray,
+    vxu: np.ndarray,
+    vyu: np.ndarray,
+    xi: np.ndarray,
+    omega: np.ndarray,
+    xp: np.ndarray,
+    yp: np.ndarray,
+    vxp: np.ndarray,
+    vyp: np.ndarray,
+    theta_d: np.ndarray | float,
+    bias: np.ndarray | float = 0.0,
+) -> Decision:
+    """One guidance cycle for U at (xu, yu, vxu, vyu), link (xi, omega), platform P.
+
+    The caller never calls this at r = 0 (the laws are singular there, Remark
+    rem:los_singularity); it stops at the landing radius.
+    """
+    laws, env, g = plan.laws, plan.envelope, plan.laws.gains
+    r, theta, r_dot, theta_dot = relative_state(xu, yu, vxu, vyu, xp, yp, vxp, vyp)
+    if plan.kind == "stationary":
+        a_ur, s1 = laws.range_command(r, r_dot, theta_dot, g.K1)
+        rho = wrap(theta - theta_d)
+        a_ut, s_los = laws.los_command(r, r_dot, theta_dot, rho)
+    else:
+        a_ur, s1 = laws.range_command(r, r_dot, theta_dot, g.K3, bias)
+        rho = wrap(theta - theta_d)
+        a_ut, s_los = laws.los_rate_command(r, r_dot, theta_dot)
+    a_r, a_t, lim_r, lim_t = SCHEMES[plan.scheme](a_ur, a_ut, env.a_u_max)
+    ax_cmd, ay_cmd = from_los(a_ur, a_ut, theta)
+    ax_l, ay_l = from_los(a_r, a_t, theta)
+    ax, ay, vx1, vy1, lim_v = limit_speed(vxu, vyu, ax_l, ay_l, env.v_u_max, plan.dt)
+
+    e_xi = wrap(xi - plan.xi_d)
+    alpha_cmd, s_xi = laws.link_command(e_xi, omega)
+    alpha_l = np.clip(alpha_cmd, -env.alpha_max, env.alpha_max)
+    alpha, w1, lim_w = limit_rate(omega, alpha_l, env.omega_max, plan.dt)
+    lim_a = alpha_l != alpha_cmd
+
+    a_u = np.stack([ax, ay], axis=-1)
+    a_a, a_b = uav_accelerations(a_u, xi, omega, alpha, plan.L, plan.sigma)
+
+    if plan.uses_bias:
+        # anti-windup: hold the integral while the radial command is saturated outward
+        a_r_along = to_los(ax, ay, theta)[0]
+        frozen = (np.abs(a_r_along - a_ur) > 1e-9) & (s1 * a_ur > 0.0)
+        bias_next = update_range_bias(
+            np.asarray(bias, dtype=float),
+            s1,
+            plan.laws.layers.ki_range,
+            plan.a_p_max,
+            frozen,
+            plan.dt,
+        )
+    else:
+        bias_next = np.zeros_like(r)
+    return Decision(
+        r=r,
+        theta=theta,
+        r_dot=r_dot,
+        theta_dot=theta_dot,
+        rho=rho,
+        S1=s1,
+        S_los=s_los,
+        S_xi=s_xi,
+        e_xi=e_xi,
+        a_ur_cmd=a_ur,
+        a_ut_cmd=a_ut,
+        a_ux_cmd=ax_cmd,
+        a_uy_cmd=ay_cmd,
+        a_ux=ax,
+        a_uy=ay,
+        alpha_cmd=alpha_cmd,
+        alpha=alpha,
+        vx_next=vx1,
+        vy_next=vy1,
+        omega_next=w1,
+        a_a=a_a,
+        a_b=a_b,
+        bias_next=bias_next,
+        lim_radial=lim_r,
+        lim_tangential=lim_t,
+        lim_speed=lim_v,
+        lim_alpha=lim_a,
+        lim_omega=lim_w,
+    )
+
+
+class Command(NamedTuple):
+    """What the real-time loop sends: each UAV's acceleration (paper frame, m/s^2)."""
+
+    a_a: np.ndarray  # (2,)
+    a_b: np.ndarray  # (2,)
+    decision: Decision
+
+
+def _finite_vec(name: str, v: object) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (2,):
+        raise ValueError(f"{name}: must be a 2-vector (got shape {a.shape})")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be finite (got {a.tolist()})")
+    return a
+
+
+class Guidance:
+    """The real-time guidance: UAV and platform states in, UAV accelerations out.
+
+    Stateful only for the integral of the smooth maneuvering range channel. Raises
+    ValueError for non-finite or malformed input (the caller must then hold).
+    """
+
+    def __init__(self, case: Case, dt: float | None = None) -> None:
+        self.case = case
+        self.plan = Plan.from_case(case, dt)
+        self.bias = 0.0
+        self.theta_d = case.theta_d
+
+    def step(
+        self,
+        p_a: np.ndarray,
+        v_a: np.ndarray,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        p_p: np.ndarray,
+        v_p: np.ndarray,
+    ) -> Command:
+        """One cycle from measured states (paper frame)."""
+        p_a, v_a = _finite_vec("p_a", p_a), _finite_vec("v_a", v_a)
+        p_b, v_b = _finite_vec("p_b", p_b), _finite_vec("v_b", v_b)
+        p_p, v_p = _finite_vec("p_p", p_p), _finite_vec("v_p", v_p)
+        p_u, v_u, xi, omega, length = equivalent_agent(p_a, v_a, p_b, v_b, self.plan.sigma)
+        if not length > 0.0:
+            raise ValueError("p_a, p_b: the two UAVs must not coincide")
+        r = math.hypot(p_p[0] - p_u[0], p_p[1] - p_u[1])
+        if r <= 0.0:
+            raise ValueError("p_p: range is zero; the laws are singular at r = 0")
+        d = decide(
+            self.plan, p_u[0], p_u[1], v_u[0], v_u[1], xi, omega,
+            p_p[0], p_p[1], v_p[0], v_p[1], self.theta_d, self.bias,
+        )  # fmt: skip
+        if not (np.all(np.isfinite(d.a_a)) and np.all(np.isfinite(d.a_b))):
+            raise ValueError("guidance produced a non-finite command")
+        self.bias = float(d.bias_next)
+        return Command(a_a=np.asarray(d.a_a), a_b=np.asarray(d.a_b), decision=d)

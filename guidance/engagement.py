@@ -1,0 +1,63 @@
+"""Engagement kinematics between the equivalent agent U and the platform P.
+
+Range and line of sight from the Cartesian relative state (SPEC section 1):
+``theta = atan2(yP - yU, xP - xU)``, ``r = |pP - pU|``; the LOS-frame rotation
+(ch8_eq:am_transformation) and its inverse; angle wrap-around.
+
+Every function works on scalars or on numpy arrays of any common shape (a batch of runs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+R_MIN = 1e-12  # denominators never see r below this (the laws are singular at r = 0)
+
+
+def wrap(angle: float | np.ndarray) -> np.ndarray:
+    """Wrap to [-pi, pi)."""
+    return np.mod(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+
+
+def relative_state(
+    xu: np.ndarray,
+    yu: np.ndarray,
+    vxu: np.ndarray,
+    vyu: np.ndarray,
+    xp: np.ndarray,
+    yp: np.ndarray,
+    vxp: np.ndarray,
+    vyp: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(r, theta, r_dot, theta_dot) of P seen from U (eq:rdot, eq:rthetadot)."""
+    dx = np.asarray(xp - xu, dtype=float)
+    dy = np.asarray(yp - yu, dtype=float)
+    dvx = vxp - vxu
+    dvy = vyp - vyu
+    r = np.hypot(dx, dy)
+    rs = np.maximum(r, R_MIN)
+    theta = np.arctan2(dy, dx)
+    r_dot = (dx * dvx + dy * dvy) / rs
+    theta_dot = (dx * dvy - dy * dvx) / (rs * rs)
+    return r, theta, r_dot, theta_dot
+
+
+def to_los(ax: np.ndarray, ay: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a_r, a_theta) = R(theta) (a_X, a_Y) (ch8_eq:am_transformation)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return c * ax + s * ay, -s * ax + c * ay
+
+
+def from_los(
+    a_r: np.ndarray, a_theta: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(a_X, a_Y) = R(theta)^T (a_r, a_theta), the inverse of `to_los`."""
+    c, s = np.cos(theta), np.sin(theta)
+    return c * a_r - s * a_theta, s * a_r + c * a_theta
+
+
+def heading(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+    """Heading psi = atan2(vY, vX) (eqn:vix_viy)."""
+    return np.arctan2(vy, vx)
