@@ -15,7 +15,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/tandem demo
+	$(BIN)/tandem sim scenarios/paper-stationary.toml
+	$(BIN)/tandem sim scenarios/paper-maneuvering.toml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from guidance.allocation import equivalent_agent, uav_accelerations
+from guidance.baseline import BaselineLaw
 from guidance.engagement import from_los, relative_state, to_los, wrap
 from guidance.laws import LawSet, update_range_bias
 from guidance.limits import SCHEMES, Envelope, limit_rate, limit_speed
@@ -26,7 +27,7 @@ class Plan:
     """What `decide` needs that does not change during a run."""
 
     kind: str  # "stationary" | "maneuvering"
-    laws: LawSet
+    laws: LawSet | BaselineLaw
     envelope: Envelope
     scheme: str
     L: float
@@ -39,7 +40,9 @@ class Plan:
     def from_case(cls, case: Case, dt: float | None = None) -> Plan:
         return cls(
             kind=case.kind,
-            laws=LawSet.build(case.gains, case.law, case.layers),
+            laws=BaselineLaw.build(case.gains, case.baseline, case.layers)
+            if case.law == "baseline"
+            else LawSet.build(case.gains, case.law, case.layers),
             envelope=case.envelope,
             scheme=case.scheme,
             L=case.link.L,
@@ -220,9 +223,9 @@ class Guidance:
         p_a, v_a = _finite_vec("p_a", p_a), _finite_vec("v_a", v_a)
         p_b, v_b = _finite_vec("p_b", p_b), _finite_vec("v_b", v_b)
         p_p, v_p = _finite_vec("p_p", p_p), _finite_vec("v_p", v_p)
-        p_u, v_u, xi, omega, length = equivalent_agent(p_a, v_a, p_b, v_b, self.plan.sigma)
-        if not length > 0.0:
+        if not float(np.hypot(*(p_a - p_b))) > 0.0:
             raise ValueError("p_a, p_b: the two UAVs must not coincide")
+        p_u, v_u, xi, omega, _ = equivalent_agent(p_a, v_a, p_b, v_b, self.plan.sigma)
         r = math.hypot(p_p[0] - p_u[0], p_p[1] - p_u[1])
         if r <= 0.0:
             raise ValueError("p_p: range is zero; the laws are singular at r = 0")

@@ -129,7 +129,8 @@ class PowerTerm:
         x = np.asarray(x, dtype=float)
         out = sig(x, self.lam, self.mu)
         if self.layer > 0.0:
-            inner = x * (self._a + self._b * x * x)
+            xc = np.clip(x, -self.layer, self.layer)
+            inner = xc * (self._a + self._b * xc * xc)
             out = np.where(np.abs(x) < self.layer, inner, out)
         return out
 
@@ -138,7 +139,8 @@ class PowerTerm:
         x = np.asarray(x, dtype=float)
         out = dsig(x, self.lam, self.mu)
         if self.layer > 0.0:
-            inner = self._a + 3.0 * self._b * x * x
+            xc = np.clip(x, -self.layer, self.layer)
+            inner = self._a + 3.0 * self._b * xc * xc
             out = np.where(np.abs(x) < self.layer, inner, out)
         return out
 

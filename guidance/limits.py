@@ -143,7 +143,9 @@ def limit_speed(
     k = np.where(over, v_limit / np.maximum(s1, 1e-300), 1.0)
     vx1, vy1 = vx1 * k, vy1 * k
     active = over | (excess > 0.0)
-    return (vx1 - vx) / dt, (vy1 - vy) / dt, vx1, vy1, active
+    ax_out = np.where(active, (vx1 - vx) / dt, ax)
+    ay_out = np.where(active, (vy1 - vy) / dt, ay)
+    return ax_out, ay_out, vx1, vy1, active
 
 
 def limit_rate(
@@ -152,4 +154,5 @@ def limit_rate(
     """Keep |omega| <= omega_limit over one held step: (alpha_applied, omega_new, active)."""
     w1 = omega + alpha * dt
     w1c = np.clip(w1, -omega_limit, omega_limit)
-    return (w1c - omega) / dt, w1c, w1c != w1
+    active = w1c != w1
+    return np.where(active, (w1c - omega) / dt, alpha), w1c, active
