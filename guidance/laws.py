@@ -50,7 +50,8 @@ import numpy as np
 from guidance.fixed_time import PowerTerm
 from guidance.gains import Gains, SmoothLayers
 
-LAWS = ("paper", "smooth")
+LAWS = ("paper", "smooth", "baseline")  # "baseline": guidance.baseline.BaselineLaw
+LAWSET_LAWS = ("paper", "smooth")  # the variants LawSet builds
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,11 @@ class LawSet:
         """Power terms for `law` in {"paper", "smooth"}."""
         gains = gains or Gains()
         layers = layers or SmoothLayers()
-        if law not in LAWS:
-            raise ValueError(f"law: must be one of {LAWS} (got {law!r})")
+        if law not in LAWSET_LAWS:
+            raise ValueError(
+                f"law: must be one of {LAWSET_LAWS} (got {law!r}; "
+                "'baseline' is guidance.baseline.BaselineLaw)"
+            )
         smooth = law == "smooth"
 
         def term(lam: float, mu: float, width: float) -> PowerTerm:

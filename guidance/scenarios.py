@@ -18,13 +18,16 @@ from typing import Any
 
 import numpy as np
 
+from guidance.baseline import BaselineGains
 from guidance.gains import Gains, SmoothLayers
 from guidance.laws import LAWS
 from guidance.limits import SCHEMES, Envelope, Limits
 from guidance.platform import Maneuver
 
 KINDS = ("stationary", "maneuvering")
-TABLES = ("agent", "platform", "link", "limits", "gains", "smooth", "sim", "maneuver")
+TABLES = (
+    "agent", "platform", "link", "limits", "gains", "smooth", "sim", "maneuver", "baseline",
+)  # fmt: skip
 TOP_KEYS = {"name", "description", "kind", "law", "cases", *TABLES}
 CASE_KEYS = {"name", "landing_angle_deg", "law", "description", *TABLES}
 
@@ -107,6 +110,7 @@ class Case:
     scheme: str = "radial_priority"
     gains: Gains = field(default_factory=Gains)
     layers: SmoothLayers = field(default_factory=SmoothLayers)
+    baseline: BaselineGains = field(default_factory=BaselineGains)  # law = "baseline" only
     maneuver: Maneuver = field(default_factory=lambda: Maneuver(0.0, 0.0))
     sim: SimSettings = field(default_factory=SimSettings)
     description: str = ""
@@ -150,6 +154,8 @@ class Case:
         }
         if self.law == "smooth":
             out["smooth"] = self.layers.as_dict()
+        if self.law == "baseline":
+            out["baseline"] = self.baseline.as_dict()
         if self.kind == "maneuvering":
             out["maneuver"] = self.maneuver.as_dict()
         return out
@@ -315,6 +321,7 @@ def _parse_case(raw: dict[str, Any], where: str, scenario: str, top_kind: str) -
     )
     gains = _dataclass_from(Gains, _Table(raw.get("gains"), f"{where}.gains"))
     layers = _dataclass_from(SmoothLayers, _Table(raw.get("smooth"), f"{where}.smooth"))
+    baseline = _dataclass_from(BaselineGains, _Table(raw.get("baseline"), f"{where}.baseline"))
     sim_t = _Table(raw.get("sim"), f"{where}.sim")
     sim = _dataclass_from(
         SimSettings,
@@ -375,6 +382,7 @@ def _parse_case(raw: dict[str, Any], where: str, scenario: str, top_kind: str) -
         scheme=scheme,
         gains=gains,
         layers=layers,
+        baseline=baseline,
         maneuver=maneuver,
         sim=sim,
         description=description,
