@@ -1,0 +1,403 @@
+"""The emulator process: N vehicle nodes, one world, one clock, one I/O thread."""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from sim_autopilot import geo
+from sim_autopilot.clock import StepClock
+from sim_autopilot.commander import OFFBOARD, Commander
+from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
+from sim_autopilot.endpoint import Endpoint
+from sim_autopilot.params import ParamStore
+from sim_autopilot.setpoint import Setpoint
+from sim_autopilot.vehicle import Targets, Vehicle
+from sim_autopilot.world import Start, World
+
+log = logging.getLogger(__name__)
+REPUBLISH_S = 0.1  # lockstep: repeat the last LOCAL_POSITION_NED while waiting this long
+# Airborne start: hold the start velocity horizontally and the start altitude (x, y, vz,
+# accelerations and yaw rate ignored).
+AIRBORNE_MASK = 0b1001_1110_0011
+
+
+@dataclass(frozen=True)
+class VehicleTruth:
+    """Ground truth of one vehicle (world NED about the world origin) and its status."""
+
+    pos_world: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    acc: tuple[float, float, float]
+    pos_local: tuple[float, float, float]
+    pos_estimate: tuple[float, float, float]
+    yaw: float
+    armed: bool
+    mode: tuple[int, int]
+    landed_state: int
+    system_status: int
+    on_ground: bool
+    force: tuple[float, float, float]
+
+
+class Node:
+    """Everything one vehicle is: parameters, commander, controller, frame, faults."""
+
+    def __init__(self, index: int, vc: VehicleConfig, cfg: EmulatorConfig, world: World) -> None:
+        self.index = index
+        self.sysid = vc.sysid or index + 1
+        self.compid = 1
+        self.world = world
+        self.coupled = cfg.coupling == "rigid"
+        self.params = ParamStore(vc.merged_params())
+        self.origin = vc.origin or cfg.origin
+        n, e = geo.project(cfg.origin, self.origin.lat_deg, self.origin.lon_deg)
+        self.offset = (n, e, cfg.origin.alt_m - self.origin.alt_m)
+        p = self.pos_local()
+        self.commander = Commander(self.params, (p[0], p[1], self.ground_local()))
+        self.home_global = self._global(self.commander.home)
+        self.vehicle = Vehicle(self.params, seed=cfg.seed * 1000 + index, yaw=vc.yaw_rad)
+        self.targets: Targets | None = None
+        self.drift_rate = (0.0, 0.0, 0.0)
+        self.drift = [0.0, 0.0, 0.0]
+        self.disturbance = [0.0, 0.0, 0.0]
+        self.got_setpoint = False
+
+    # -- frames ----------------------------------------------------------------------
+    def pos_local(self) -> list[float]:
+        p = self.world.p[self.index]
+        return [p[k] - self.offset[k] for k in range(3)]
+
+    def ground_local(self) -> float:
+        return self.world.ground_z - self.offset[2]
+
+    def estimate(self) -> tuple[list[float], list[float]]:
+        """The autopilot's position / velocity estimate in its local frame."""
+        p = self.pos_local()
+        return [p[k] + self.drift[k] for k in range(3)], list(self.world.v[self.index])
+
+    def height_above_ground(self) -> float:
+        return self.world.ground_z - self.world.p[self.index][2]
+
+    def link_force(self) -> float:
+        return self.world.link_force if self.coupled else 0.0
+
+    def _global(self, local: list[float] | tuple[float, ...]) -> tuple[float, float, float]:
+        lat, lon = geo.reproject(self.origin, local[0], local[1])
+        return lat, lon, self.origin.alt_m - local[2]
+
+    # -- commands that touch more than the commander --------------------------------
+    def set_param(self, name: str, value: float) -> bool:
+        return self.params.set(name, value)
+
+    def set_home_here(self) -> None:
+        p, _ = self.estimate()
+        self.commander.home = list(p)
+        self.home_global = self._global(p)
+
+    def set_home_global(self, lat: float, lon: float, alt: float) -> None:
+        n, e = geo.project(self.origin, lat, lon)
+        self.commander.home = [n, e, self.origin.alt_m - alt]
+        self.home_global = (lat, lon, alt)
+
+    def on_armed(self) -> None:
+        """PX4 sets home where the vehicle arms on the ground."""
+        if self.world.grounded[self.index]:
+            self.set_home_here()
+
+
+class Emulator:
+    """N emulated PX4 vehicles in one world. Thread-safe public methods; see the package
+    docstring for the API, fault injection and the lockstep handshake."""
+
+    def __init__(self, config: EmulatorConfig, log_path: str | None = None) -> None:
+        self.config = config
+        cfg = config
+        starts = [Start(tuple(v.start_ned), tuple(v.start_vel_ned)) for v in cfg.vehicles]
+        self.world = World(
+            starts,
+            [v.mass_kg for v in cfg.vehicles],
+            cfg.coupling,
+            cfg.link_length_m,
+            cfg.sigma,
+            cfg.payload_mass_kg,
+        )
+        self.nodes = [Node(i, vc, cfg, self.world) for i, vc in enumerate(cfg.vehicles)]
+        self.t_us = 0
+        self.steps = 0
+        self.errors: list[str] = []
+        self.link_log: deque[tuple[int, float]] = deque(maxlen=200_000)
+        self._log_path = log_path
+        self._log_file: Any = None
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._clock = StepClock(cfg.dt_s, cfg.lockstep, cfg.lockstep_timeout_s)
+        self._awaiting_first = cfg.lockstep
+        self._last_publish_wall = 0.0
+        self.endpoints: list[Endpoint] = []
+        if cfg.airborne:
+            for node in self.nodes:
+                self._start_airborne(node)
+
+    # -- lifecycle -------------------------------------------------------------------
+    def start(self) -> Emulator:
+        """Bind the sockets and start the I/O and stepping thread."""
+        cfg = self.config
+        try:
+            for i, (node, vc) in enumerate(zip(self.nodes, cfg.vehicles, strict=True)):
+                port = BASE_BIND_PORT + i if vc.bind_port is None else vc.bind_port
+                tport = BASE_TARGET_PORT + i if vc.target_port is None else vc.target_port
+                target = None if tport == -1 else ("127.0.0.1", tport)
+                self.endpoints.append(Endpoint(node, "127.0.0.1", port, target, cfg.lockstep))
+        except OSError:
+            for ep in self.endpoints:
+                ep.close()
+            self.endpoints = []
+            raise
+        if self._log_path:
+            self._log_file = open(self._log_path, "w", encoding="utf-8")  # noqa: SIM115
+            cols = ["t_ms"] + [f"{a}{i + 1}" for i in range(len(self.nodes)) for a in "NED"]
+            self._log_file.write(",".join([*cols, "link_N"]) + "\n")
+        now = time.monotonic()
+        self._clock.start(now)
+        with self._lock:
+            for ep in self.endpoints:
+                ep.after_step(0)
+        self._last_publish_wall = now
+        self._thread = threading.Thread(target=self._run, name="sim_autopilot", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close the sockets (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for ep in self.endpoints:
+            ep.close()
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+
+    def __enter__(self) -> Emulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def ports(self) -> list[int]:
+        """The UDP port each vehicle is bound to."""
+        return [ep.port for ep in self.endpoints]
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # -- the loop --------------------------------------------------------------------
+    def _run(self) -> None:
+        socks = [ep.sock for ep in self.endpoints]
+        by_sock = {ep.sock: ep for ep in self.endpoints}
+        while not self._stop.is_set():
+            try:
+                now = time.monotonic()
+                with self._lock:
+                    participants, _ = self._gate()
+                timeout = min(self._clock.wait(now, participants), 0.05)
+                readable, _, _ = select.select(socks, [], [], timeout)
+                with self._lock:
+                    for s in readable:
+                        by_sock[s].drain(self.t_us)
+                    self._advance()
+            except Exception:  # keep flying whatever a handler did; record it
+                msg = traceback.format_exc()
+                if len(self.errors) < 100:
+                    self.errors.append(msg)
+                log.error("emulator loop error: %s", msg)
+
+    def _advance(self) -> None:
+        now = time.monotonic()
+        participants, released = self._gate()
+        n = self._clock.due(now, participants, released)
+        if self._clock.stalled:
+            self._awaiting_first = False
+        for _ in range(n):
+            self._step()
+            self._clock.stepped(now)
+            self._last_publish_wall = now
+        if n == 0 and self.config.lockstep and now - self._last_publish_wall > REPUBLISH_S:
+            for ep in self.endpoints:
+                ep.publish(32, self.t_us)  # repeat LOCAL_POSITION_NED with the same stamp
+            self._last_publish_wall = now
+
+    def _gate(self) -> tuple[bool, bool]:
+        """(any lockstep participant, all participants released)."""
+        any_part = False
+        for node, ep in zip(self.nodes, self.endpoints, strict=True):
+            c = node.commander
+            part = (self._awaiting_first and not node.got_setpoint) or (
+                c.mode == OFFBOARD or (node.got_setpoint and c.offboard_available(self.t_us))
+            )
+            if part:
+                any_part = True
+                if not ep.released:
+                    return True, False
+        return any_part, True
+
+    def _step(self) -> None:
+        cfg = self.config
+        dt = cfg.dt_s
+        thrust: list[list[float] | None] = []
+        for i, node in enumerate(self.nodes):
+            p, v = node.estimate()
+            targets = node.commander.update(self.t_us, dt, p, v, self.world.grounded[i])
+            node.targets = targets
+            if targets is None:
+                node.vehicle.reset()
+                thrust.append(None)
+            else:
+                thrust.append(node.vehicle.actuate(p, v, targets, dt))
+        self.world.step(
+            dt,
+            thrust,
+            [node.params["SIM_KDV"] for node in self.nodes],
+            [node.disturbance for node in self.nodes],
+        )
+        self.t_us += cfg.dt_us
+        self.steps += 1
+        for node in self.nodes:
+            node.drift = [node.drift[k] + node.drift_rate[k] * dt for k in range(3)]
+        if cfg.coupling == "rigid":
+            self.link_log.append((self.t_us // 1000, self.world.link_force))
+        if self._log_file is not None:
+            row = [str(self.t_us // 1000)]
+            row += [repr(x) for p in self.world.p for x in p]
+            row.append(repr(self.world.link_force))
+            self._log_file.write(",".join(row) + "\n")
+        for ep in self.endpoints:
+            ep.after_step(self.t_us)
+
+    def _start_airborne(self, node: Node) -> None:
+        """Armed, in OFFBOARD, holding the start velocity and altitude, as if a client had
+        been streaming; without a client the offboard-loss failsafe follows."""
+        i = node.index
+        vc = self.config.vehicles[i]
+        c = node.commander
+        c.armed = True
+        c.mode = OFFBOARD
+        c.has_flown = not self.world.grounded[i]
+        p = node.pos_local()
+        v = vc.start_vel_ned
+        sp = Setpoint(
+            pos=(None, None, p[2]),
+            vel=(v[0], v[1], None),
+            acc=(None, None, None),
+            yaw=None,
+            yaw_rate=None,
+            type_mask=AIRBORNE_MASK,
+            frame=1,
+            stamp_ms=0,
+        )
+        c.on_setpoint(sp, 0)
+
+    # -- public API ------------------------------------------------------------------
+    @property
+    def time_ms(self) -> int:
+        return self.t_us // 1000
+
+    def truth(self, i: int) -> VehicleTruth:
+        """Ground truth and status of vehicle i."""
+        with self._lock:
+            node = self.nodes[i]
+            w = self.world
+            c = node.commander
+            est, _ = node.estimate()
+            return VehicleTruth(
+                pos_world=tuple(w.p[i]),
+                vel=tuple(w.v[i]),
+                acc=tuple(w.acc[i]),
+                pos_local=tuple(node.pos_local()),
+                pos_estimate=tuple(est),
+                yaw=node.vehicle.yaw,
+                armed=c.armed,
+                mode=c.mode,
+                landed_state=c.landed_state(),
+                system_status=c.system_status(),
+                on_ground=w.grounded[i],
+                force=tuple(w.forces[i]),
+            )  # type: ignore[arg-type]
+
+    def link_force(self) -> float:
+        """Axial link force [N], tension positive (0 without rigid coupling)."""
+        with self._lock:
+            return self.world.link_force if self.config.coupling == "rigid" else 0.0
+
+    def param(self, i: int, name: str) -> float:
+        with self._lock:
+            return self.nodes[i].params[name]
+
+    def set_param(self, i: int, name: str, value: float) -> None:
+        """Set a parameter of vehicle i; ValueError when unknown or out of bounds."""
+        with self._lock:
+            if not self.nodes[i].set_param(name, value):
+                raise ValueError(f"params.{name}: {value!r} rejected (unknown or out of bounds)")
+
+    def set_telemetry(self, i: int, enabled: bool) -> None:
+        """Fault: vehicle i stops (or resumes) sending anything at all."""
+        with self._lock:
+            self.endpoints[i].muted = not enabled
+
+    def set_commands(self, i: int, enabled: bool) -> None:
+        """Fault: vehicle i ignores (or again handles) everything it receives."""
+        with self._lock:
+            self.endpoints[i].deaf = not enabled
+
+    def set_position_drift(self, i: int, rate_ned: tuple[float, float, float]) -> None:
+        """Fault: vehicle i's position estimate drifts from the truth at rate_ned [m/s];
+        its own position control acts on the drifted estimate, as PX4's would."""
+        if len(rate_ned) != 3 or not all(math.isfinite(x) for x in rate_ned):
+            raise ValueError("rate_ned: must be 3 finite numbers")
+        with self._lock:
+            self.nodes[i].drift_rate = tuple(float(x) for x in rate_ned)  # type: ignore[assignment]
+
+    def set_disturbance(self, i: int, accel_ned: tuple[float, float, float]) -> None:
+        """Fault: a constant external acceleration on vehicle i (wind gust) [m/s^2]."""
+        if len(accel_ned) != 3 or not all(math.isfinite(x) for x in accel_ned):
+            raise ValueError("accel_ned: must be 3 finite numbers")
+        with self._lock:
+            self.nodes[i].disturbance = [float(x) for x in accel_ned]
+
+    def set_ready(self, i: int, ready: bool) -> None:
+        """Pre-arm state of vehicle i: not ready -> ARM is TEMPORARILY_REJECTED (unless forced)."""
+        with self._lock:
+            self.nodes[i].commander.ready = ready
+
+    def stats(self, i: int) -> dict[str, Any]:
+        """Counters of vehicle i's endpoint (messages sent by id, received, rejected)."""
+        with self._lock:
+            ep = self.endpoints[i]
+            return {
+                "sent": dict(ep.sent),
+                "received": ep.received,
+                "rejected": ep.rejected,
+                "setpoints_rejected": dict(ep.sp_reject_reasons),
+                "stalls": self._clock.stalls,
+            }
+
+    def wait_until(self, predicate: Any, timeout_s: float, poll_s: float = 0.01) -> bool:
+        """Poll predicate(self) until true or timeout (wall clock)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if predicate(self):
+                return True
+            time.sleep(poll_s)
+        return bool(predicate(self))
