@@ -12,6 +12,7 @@ import sys
 
 COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_sim",
+    "sim_autopilot.cli",
 )
 
 

@@ -1,0 +1,214 @@
+"""`tandem emulate` (and `python -m sim_autopilot`): run the emulator from the command line.
+
+Prints one line `READY {"ports": [...], "sysids": [...], ...}` on stdout once the sockets
+are bound (a parent process can wait for it), then runs until interrupted or --duration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import replace
+from typing import Any
+
+from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
+from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
+from sim_autopilot.params import RESPONSES
+
+
+def _origin(text: str) -> Origin:
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"origin {text!r}: expected LAT,LON,ALT") from exc
+    try:
+        return Origin(lat, lon, alt)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",")]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated ports") from exc
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The emulator's options (shared by `tandem emulate` and `python -m sim_autopilot`)."""
+    p.add_argument("--scenario", help="scenario TOML: start where the case's UAVs start")
+    p.add_argument("--case", help="case name in the scenario (default: the first)")
+    p.add_argument("--vehicles", type=int, default=2, help="number of vehicles (default 2)")
+    p.add_argument(
+        "--response",
+        default="ideal",
+        help=f"vehicle response, one of {'|'.join(RESPONSES)}, or one per vehicle: ideal,px4",
+    )
+    p.add_argument("--coupling", choices=("none", "rigid"), default="none")
+    p.add_argument("--payload-mass", type=float, default=1.0, help="payload mass [kg]")
+    p.add_argument("--link-length", type=float, default=None, help="L [m] without --scenario")
+    p.add_argument("--sigma", type=float, default=None, help="sigma without --scenario")
+    p.add_argument("--airborne", action="store_true", help="start flying (OFFBOARD)")
+    p.add_argument("--altitude", type=float, default=10.0, help="airborne height [m]")
+    p.add_argument("--lockstep", action="store_true", help="step with the clients' setpoints")
+    p.add_argument("--lockstep-timeout", type=float, default=0.25, help="wall timeout [s]")
+    p.add_argument("--dt", type=float, default=0.01, help="world step [s]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--origin", type=_origin, default=DEFAULT_ORIGIN, help="LAT,LON,ALT")
+    p.add_argument(
+        "--vehicle-origin",
+        action="append",
+        default=[],
+        metavar="I:LAT,LON,ALT",
+        help="own origin of vehicle I (0-based); repeatable",
+    )
+    p.add_argument("--bind-base", type=int, default=BASE_BIND_PORT)
+    p.add_argument("--target-base", type=int, default=BASE_TARGET_PORT)
+    p.add_argument("--bind-ports", type=_ints, help="explicit bind ports (0 = any free)")
+    p.add_argument("--target-ports", type=_ints, help="explicit target ports (-1 = none)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="[I:]NAME=VALUE",
+        help="parameter for every vehicle or vehicle I; repeatable",
+    )
+    p.add_argument("--duration", type=float, default=None, help="exit after this many s")
+    p.add_argument("--log", help="CSV world log (positions, link force) per step")
+
+
+def build_config(args: argparse.Namespace) -> EmulatorConfig:
+    """EmulatorConfig from parsed arguments; ValueError names the bad option."""
+    n = args.vehicles
+    if args.scenario and n != 2:
+        raise ValueError("--vehicles: a scenario has exactly 2 vehicles")
+    if not 1 <= n <= 200:
+        raise ValueError("--vehicles: must be in [1, 200]")
+    responses = args.response.split(",")
+    if len(responses) == 1:
+        responses = responses * n
+    if len(responses) != n:
+        raise ValueError(f"--response: give 1 or {n} values")
+    params: list[dict[str, float]] = [{} for _ in range(n)]
+    for item in args.param:
+        who, _, assign = item.rpartition(":")
+        name, eq, value = assign.partition("=")
+        if not eq:
+            raise ValueError(f"--param {item!r}: expected [I:]NAME=VALUE")
+        targets = range(n) if not who else [int(who)]
+        for i in targets:
+            if not 0 <= i < n:
+                raise ValueError(f"--param {item!r}: vehicle index out of range")
+            params[i][name] = float(value)
+    origins: dict[int, Origin] = {}
+    for item in args.vehicle_origin:
+        who, _, text = item.partition(":")
+        origins[int(who)] = _origin(text)
+    L = args.link_length if args.link_length is not None else 2.0
+    binds = args.bind_ports or [args.bind_base + i for i in range(n)]
+    tgts = args.target_ports or [args.target_base + i for i in range(n)]
+    if len(binds) != n or len(tgts) != n:
+        raise ValueError(f"--bind-ports/--target-ports: give {n} values")
+    alt = args.altitude if args.airborne else 0.0
+    vehicles = tuple(
+        VehicleConfig(
+            response=responses[i],
+            start_ned=(0.0, i * L, -alt),
+            origin=origins.get(i),
+            params=params[i],
+            bind_port=binds[i],
+            target_port=tgts[i],
+        )
+        for i in range(n)
+    )
+    cfg = EmulatorConfig(
+        vehicles=vehicles,
+        coupling=args.coupling,
+        link_length_m=L,
+        sigma=args.sigma if args.sigma is not None else 0.5,
+        payload_mass_kg=args.payload_mass,
+        dt_s=args.dt,
+        lockstep=args.lockstep,
+        lockstep_timeout_s=args.lockstep_timeout,
+        airborne=args.airborne,
+        seed=args.seed,
+        origin=args.origin,
+    )
+    if args.scenario:
+        from sim_autopilot.scenario import config_from_case, load_case
+
+        cfg = config_from_case(load_case(args.scenario, args.case), cfg, args.altitude)
+        if args.link_length is not None or args.sigma is not None:
+            raise ValueError("--link-length/--sigma: taken from the scenario, do not give both")
+    return replace(cfg)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the emulator and serve until SIGINT/SIGTERM or --duration."""
+    from sim_autopilot.emulator import Emulator
+
+    try:
+        cfg = build_config(args)
+    except ValueError as exc:
+        print(f"tandem emulate: {exc}", file=sys.stderr)
+        return 2
+    emu = Emulator(cfg, log_path=args.log)
+    try:
+        emu.start()
+    except OSError as exc:
+        print(f"tandem emulate: cannot bind: {exc}", file=sys.stderr)
+        return 1
+    ready: dict[str, Any] = {
+        "ports": emu.ports,
+        "sysids": [node.sysid for node in emu.nodes],
+        "targets": [ep.target[1] if ep.target else None for ep in emu.endpoints],
+        "lockstep": cfg.lockstep,
+        "coupling": cfg.coupling,
+        "pid": os.getpid(),
+    }
+    print("READY " + json.dumps(ready), flush=True)
+    done = threading.Event()
+
+    def _stop(*_: object) -> None:
+        done.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    t0 = time.monotonic()
+    cpu0 = time.process_time()
+    try:
+        while not done.wait(0.2):
+            if args.duration is not None and time.monotonic() - t0 >= args.duration:
+                break
+    except KeyboardInterrupt:
+        pass
+    wall = time.monotonic() - t0
+    cpu = time.process_time() - cpu0
+    emu.stop()
+    sent = [sum(emu.stats(i)["sent"].values()) for i in range(len(emu.nodes))]
+    summary = {
+        "wall_s": round(wall, 3),
+        "sim_s": emu.time_ms / 1000.0,
+        "steps": emu.steps,
+        "steps_per_s": round(emu.steps / wall, 1) if wall > 0 else None,
+        "cpu_percent": round(100.0 * cpu / wall, 1) if wall > 0 else None,
+        "messages_sent": sent,
+        "errors": len(emu.errors),
+    }
+    print("DONE " + json.dumps(summary), flush=True)
+    return 0 if not emu.errors else 1
+
+
+def register(sub: Any) -> None:
+    """Add `tandem emulate` to the `tandem` CLI."""
+    p = sub.add_parser(
+        "emulate",
+        help="run PX4-compatible MAVLink autopilot emulators (two vehicles, one payload)",
+        description=__doc__,
+    )
+    add_arguments(p)
+    p.set_defaults(func=run)
