@@ -13,6 +13,7 @@ import sys
 COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_sim",
     "sim_autopilot.cli",
+    "bridge.cmd_montecarlo",
 )
 
 
