@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from guidance.xp import ops
+
 
 def _unit(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     xi = np.asarray(xi, dtype=float)
@@ -38,6 +40,28 @@ def uav_velocities(
     return v_u + w * sigma * L * n, v_u - w * (1.0 - sigma) * L * n
 
 
+def uav_accelerations_xy(
+    ax: np.ndarray,
+    ay: np.ndarray,
+    xi: np.ndarray,
+    omega: np.ndarray,
+    alpha: np.ndarray,
+    L: float,
+    sigma: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(a_AX, a_AY, a_BX, a_BY) of eqn:compamab, component by component (scalar or batch)."""
+    xp = ops(ax, ay, xi, omega, alpha)
+    c, s = xp.cos(xi), xp.sin(xi)
+    w2 = omega * omega
+    la, lb = sigma * L, (1.0 - sigma) * L
+    return (
+        ax - alpha * la * s - w2 * la * c,
+        ay + alpha * la * c - w2 * la * s,
+        ax + alpha * lb * s + w2 * lb * c,
+        ay - alpha * lb * c + w2 * lb * s,
+    )
+
+
 def uav_accelerations(
     a_u: np.ndarray,
     xi: np.ndarray,
@@ -47,12 +71,36 @@ def uav_accelerations(
     sigma: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(a_A, a_B) from U's acceleration and the link's xi, omega, alpha (eqn:compamab)."""
-    e, n = _unit(xi)
     a_u = np.asarray(a_u, dtype=float)
-    w2, al = _col(omega) ** 2, _col(alpha)
-    a_a = a_u + al * sigma * L * n - w2 * sigma * L * e
-    a_b = a_u - al * (1.0 - sigma) * L * n + w2 * (1.0 - sigma) * L * e
-    return a_a, a_b
+    xi, omega, alpha = (np.asarray(v, dtype=float) for v in (xi, omega, alpha))
+    aax, aay, abx, aby = uav_accelerations_xy(a_u[..., 0], a_u[..., 1], xi, omega, alpha, L, sigma)
+    return np.stack([aax, aay], axis=-1), np.stack([abx, aby], axis=-1)
+
+
+def equivalent_agent_xy(
+    xa: float,
+    ya: float,
+    vxa: float,
+    vya: float,
+    xb: float,
+    yb: float,
+    vxb: float,
+    vyb: float,
+    sigma: float,
+) -> tuple[float, float, float, float, float, float, float]:
+    """(x_U, y_U, vx_U, vy_U, xi, omega, L_measured), component by component (scalar or batch).
+
+    ``p_U = (1 - sigma) p_A + sigma p_B``, ``xi = atan2(p_A - p_B)``,
+    ``omega = cross(e, v_A - v_B) / |p_A - p_B|``.
+    """  # fmt: skip
+    xp = ops(xa, ya, xb, yb)
+    dx, dy = xa - xb, ya - yb
+    length = xp.hypot(dx, dy)
+    xi = xp.arctan2(dy, dx)
+    omega = (dx * (vya - vyb) - dy * (vxa - vxb)) / (length * length)
+    k = 1.0 - sigma
+    return (k * xa + sigma * xb, k * ya + sigma * yb, k * vxa + sigma * vxb,
+            k * vya + sigma * vyb, xi, omega, length)  # fmt: skip
 
 
 def equivalent_agent(

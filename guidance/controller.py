@@ -14,12 +14,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from guidance.allocation import equivalent_agent, uav_accelerations
+from guidance.allocation import equivalent_agent_xy, uav_accelerations_xy
 from guidance.baseline import BaselineLaw
 from guidance.engagement import from_los, relative_state, to_los, wrap
 from guidance.laws import LawSet, update_range_bias
 from guidance.limits import SCHEMES, Envelope, limit_rate, limit_speed
 from guidance.scenarios import Case
+from guidance.xp import ops
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,7 @@ def decide(
     rem:los_singularity); it stops at the landing radius.
     """
     laws, env, g = plan.laws, plan.envelope, plan.laws.gains
+    ns = ops(xu, yu, vxu, vyu, xi, omega, xp, yp, vxp, vyp, theta_d, bias)
     r, theta, r_dot, theta_dot = relative_state(xu, yu, vxu, vyu, xp, yp, vxp, vyp)
     if plan.kind == "stationary":
         a_ur, s1 = laws.range_command(r, r_dot, theta_dot, g.K1)
@@ -127,19 +129,19 @@ def decide(
 
     e_xi = wrap(xi - plan.xi_d)
     alpha_cmd, s_xi = laws.link_command(e_xi, omega)
-    alpha_l = np.clip(alpha_cmd, -env.alpha_max, env.alpha_max)
+    alpha_l = ns.clip(alpha_cmd, -env.alpha_max, env.alpha_max)
     alpha, w1, lim_w = limit_rate(omega, alpha_l, env.omega_max, plan.dt)
     lim_a = alpha_l != alpha_cmd
 
-    a_u = np.stack([ax, ay], axis=-1)
-    a_a, a_b = uav_accelerations(a_u, xi, omega, alpha, plan.L, plan.sigma)
+    aax, aay, abx, aby = uav_accelerations_xy(ax, ay, xi, omega, alpha, plan.L, plan.sigma)
+    a_a, a_b = ns.vec(aax, aay), ns.vec(abx, aby)
 
     if plan.uses_bias:
         # anti-windup: hold the integral while the radial command is saturated outward
         a_r_along = to_los(ax, ay, theta)[0]
-        frozen = (np.abs(a_r_along - a_ur) > 1e-9) & (s1 * a_ur > 0.0)
+        frozen = (ns.abs(a_r_along - a_ur) > 1e-9) & (s1 * a_ur > 0.0)
         bias_next = update_range_bias(
-            np.asarray(bias, dtype=float),
+            bias,
             s1,
             plan.laws.layers.ki_range,
             plan.a_p_max,
@@ -147,7 +149,7 @@ def decide(
             plan.dt,
         )
     else:
-        bias_next = np.zeros_like(r)
+        bias_next = 0.0 * r
     return Decision(
         r=r,
         theta=theta,
@@ -188,13 +190,16 @@ class Command(NamedTuple):
     decision: Decision
 
 
-def _finite_vec(name: str, v: object) -> np.ndarray:
-    a = np.asarray(v, dtype=float)
-    if a.shape != (2,):
-        raise ValueError(f"{name}: must be a 2-vector (got shape {a.shape})")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: must be finite (got {a.tolist()})")
-    return a
+def _finite2(name: str, v: object) -> tuple[float, float]:
+    """A finite 2-vector as two floats, or ValueError naming the field."""
+    try:
+        x, y = (float(c) for c in v)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        shape = np.shape(v)
+        raise ValueError(f"{name}: must be a 2-vector of numbers (got shape {shape})") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{name}: must be finite (got [{x}, {y}])")
+    return x, y
 
 
 class Guidance:
@@ -220,20 +225,20 @@ class Guidance:
         v_p: np.ndarray,
     ) -> Command:
         """One cycle from measured states (paper frame)."""
-        p_a, v_a = _finite_vec("p_a", p_a), _finite_vec("v_a", v_a)
-        p_b, v_b = _finite_vec("p_b", p_b), _finite_vec("v_b", v_b)
-        p_p, v_p = _finite_vec("p_p", p_p), _finite_vec("v_p", v_p)
-        if not float(np.hypot(*(p_a - p_b))) > 0.0:
+        (xa, ya), (vxa, vya) = _finite2("p_a", p_a), _finite2("v_a", v_a)
+        (xb, yb), (vxb, vyb) = _finite2("p_b", p_b), _finite2("v_b", v_b)
+        (xp, yp), (vxp, vyp) = _finite2("p_p", p_p), _finite2("v_p", v_p)
+        if not math.hypot(xa - xb, ya - yb) > 0.0:
             raise ValueError("p_a, p_b: the two UAVs must not coincide")
-        p_u, v_u, xi, omega, _ = equivalent_agent(p_a, v_a, p_b, v_b, self.plan.sigma)
-        r = math.hypot(p_p[0] - p_u[0], p_p[1] - p_u[1])
-        if r <= 0.0:
+        xu, yu, vxu, vyu, xi, omega, _ = equivalent_agent_xy(
+            xa, ya, vxa, vya, xb, yb, vxb, vyb, self.plan.sigma
+        )
+        if math.hypot(xp - xu, yp - yu) <= 0.0:
             raise ValueError("p_p: range is zero; the laws are singular at r = 0")
         d = decide(
-            self.plan, p_u[0], p_u[1], v_u[0], v_u[1], xi, omega,
-            p_p[0], p_p[1], v_p[0], v_p[1], self.theta_d, self.bias,
-        )  # fmt: skip
-        if not (np.all(np.isfinite(d.a_a)) and np.all(np.isfinite(d.a_b))):
+            self.plan, xu, yu, vxu, vyu, xi, omega, xp, yp, vxp, vyp, self.theta_d, self.bias
+        )
+        if not all(math.isfinite(c) for c in (*d.a_a, *d.a_b)):
             raise ValueError("guidance produced a non-finite command")
         self.bias = float(d.bias_next)
         return Command(a_a=np.asarray(d.a_a), a_b=np.asarray(d.a_b), decision=d)

@@ -13,12 +13,15 @@ import math
 
 import numpy as np
 
+from guidance.xp import ops
+
 R_MIN = 1e-12  # denominators never see r below this (the laws are singular at r = 0)
 
 
 def wrap(angle: float | np.ndarray) -> np.ndarray:
     """Wrap to [-pi, pi)."""
-    return np.mod(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+    xp = ops(angle)
+    return xp.mod(xp.asfloat(angle) + math.pi, 2.0 * math.pi) - math.pi
 
 
 def relative_state(
@@ -32,13 +35,14 @@ def relative_state(
     vyp: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(r, theta, r_dot, theta_dot) of P seen from U (eq:rdot, eq:rthetadot)."""
-    dx = np.asarray(xp - xu, dtype=float)
-    dy = np.asarray(yp - yu, dtype=float)
+    ns = ops(xu, yu, vxu, vyu, xp, yp, vxp, vyp)
+    dx = ns.asfloat(xp - xu)
+    dy = ns.asfloat(yp - yu)
     dvx = vxp - vxu
     dvy = vyp - vyu
-    r = np.hypot(dx, dy)
-    rs = np.maximum(r, R_MIN)
-    theta = np.arctan2(dy, dx)
+    r = ns.hypot(dx, dy)
+    rs = ns.maximum(r, R_MIN)
+    theta = ns.arctan2(dy, dx)
     r_dot = (dx * dvx + dy * dvy) / rs
     theta_dot = (dx * dvy - dy * dvx) / (rs * rs)
     return r, theta, r_dot, theta_dot
@@ -46,7 +50,8 @@ def relative_state(
 
 def to_los(ax: np.ndarray, ay: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a_r, a_theta) = R(theta) (a_X, a_Y) (ch8_eq:am_transformation)."""
-    c, s = np.cos(theta), np.sin(theta)
+    xp = ops(theta)
+    c, s = xp.cos(theta), xp.sin(theta)
     return c * ax + s * ay, -s * ax + c * ay
 
 
@@ -54,10 +59,11 @@ def from_los(
     a_r: np.ndarray, a_theta: np.ndarray, theta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(a_X, a_Y) = R(theta)^T (a_r, a_theta), the inverse of `to_los`."""
-    c, s = np.cos(theta), np.sin(theta)
+    xp = ops(theta)
+    c, s = xp.cos(theta), xp.sin(theta)
     return c * a_r - s * a_theta, s * a_r + c * a_theta
 
 
 def heading(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
     """Heading psi = atan2(vY, vX) (eqn:vix_viy)."""
-    return np.arctan2(vy, vx)
+    return ops(vx, vy).arctan2(vy, vx)

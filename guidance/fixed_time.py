@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
+from guidance.xp import ops
 
 X_MAX = 1.0e6  # |x| beyond this saturates (far beyond any range, angle or rate we meet)
 EXP_CAP = 600.0  # exp() argument cap: keeps |x|^g and its slope finite in float64
@@ -37,38 +40,41 @@ EXP_CAP = 600.0  # exp() argument cap: keeps |x|^g and its slope finite in float
 ArrayLike = float | np.ndarray
 
 
-def exponent(x: ArrayLike, lam: float, mu: float) -> np.ndarray:
+def exponent(x: ArrayLike, lam: float, mu: float) -> ArrayLike:
     """g(x) = lam x^2 / (1 + mu x^2), the state-dependent exponent of eq:sr."""
-    ax = np.minimum(np.abs(np.asarray(x, dtype=float)), X_MAX)
+    xp = ops(x)
+    ax = xp.minimum(xp.abs(xp.asfloat(x)), X_MAX)
     x2 = ax * ax
     return lam * x2 / (1.0 + mu * x2)
 
 
-def _power_parts(x: np.ndarray, lam: float, mu: float) -> tuple[np.ndarray, ...]:
+def _power_parts(x: ArrayLike, lam: float, mu: float, xp: Any) -> tuple[ArrayLike, ...]:
     """|x| (saturated), ln|x| (0 where x = 0), x^2, and |x|^g(x) (1 where x = 0)."""
-    ax = np.minimum(np.abs(x), X_MAX)
-    safe = np.where(ax > 0.0, ax, 1.0)
-    log_ax = np.log(safe)
+    ax = xp.minimum(xp.abs(x), X_MAX)
+    safe = xp.where(ax > 0.0, ax, 1.0)
+    log_ax = xp.log(safe)
     x2 = ax * ax
     g = lam * x2 / (1.0 + mu * x2)
-    mag = np.exp(np.minimum(g * log_ax, EXP_CAP))
+    mag = xp.exp(xp.minimum(g * log_ax, EXP_CAP))
     return ax, log_ax, x2, mag
 
 
-def sig(x: ArrayLike, lam: float, mu: float) -> np.ndarray:
+def sig(x: ArrayLike, lam: float, mu: float) -> ArrayLike:
     """|x|^g(x) sign(x) with sig(0) = 0 (the paper's term; discontinuous at 0)."""
-    x = np.asarray(x, dtype=float)
-    _, _, _, mag = _power_parts(x, lam, mu)
-    return np.sign(x) * mag
+    xp = ops(x)
+    x = xp.asfloat(x)
+    _, _, _, mag = _power_parts(x, lam, mu, xp)
+    return xp.sign(x) * mag
 
 
-def dsig(x: ArrayLike, lam: float, mu: float) -> np.ndarray:
+def dsig(x: ArrayLike, lam: float, mu: float) -> ArrayLike:
     """d sig / dx = lam |x|^(g+1) (2 ln|x| + 1 + mu x^2) / (1 + mu x^2)^2 (eq:fr / beta)."""
-    x = np.asarray(x, dtype=float)
-    ax, log_ax, x2, mag = _power_parts(x, lam, mu)
+    xp = ops(x)
+    x = xp.asfloat(x)
+    ax, log_ax, x2, mag = _power_parts(x, lam, mu, xp)
     d = 1.0 + mu * x2
     slope = lam * (mag * ax) * (2.0 * log_ax + 1.0 + mu * x2) / (d * d)
-    return np.where(np.abs(x) >= X_MAX, 0.0, slope)
+    return xp.where(xp.abs(x) >= X_MAX, 0.0, slope)
 
 
 def _scalar_sig(x: float, lam: float, mu: float) -> float:
@@ -124,24 +130,26 @@ class PowerTerm:
         """d value / dx at x = 0: 0 for the paper's term (jump), ``a`` inside a layer."""
         return self._a
 
-    def value(self, x: ArrayLike) -> np.ndarray:
+    def value(self, x: ArrayLike) -> ArrayLike:
         """The term at x."""
-        x = np.asarray(x, dtype=float)
+        xp = ops(x)
+        x = xp.asfloat(x)
         out = sig(x, self.lam, self.mu)
         if self.layer > 0.0:
-            xc = np.clip(x, -self.layer, self.layer)
+            xc = xp.clip(x, -self.layer, self.layer)
             inner = xc * (self._a + self._b * xc * xc)
-            out = np.where(np.abs(x) < self.layer, inner, out)
+            out = xp.where(xp.abs(x) < self.layer, inner, out)
         return out
 
-    def slope(self, x: ArrayLike) -> np.ndarray:
+    def slope(self, x: ArrayLike) -> ArrayLike:
         """d value / dx at x (consistent with `value`, also inside the layer)."""
-        x = np.asarray(x, dtype=float)
+        xp = ops(x)
+        x = xp.asfloat(x)
         out = dsig(x, self.lam, self.mu)
         if self.layer > 0.0:
-            xc = np.clip(x, -self.layer, self.layer)
+            xc = xp.clip(x, -self.layer, self.layer)
             inner = self._a + 3.0 * self._b * xc * xc
-            out = np.where(np.abs(x) < self.layer, inner, out)
+            out = xp.where(xp.abs(x) < self.layer, inner, out)
         return out
 
 

@@ -49,6 +49,7 @@ import numpy as np
 
 from guidance.fixed_time import PowerTerm
 from guidance.gains import Gains, SmoothLayers
+from guidance.xp import ops
 
 LAWS = ("paper", "smooth", "baseline")  # "baseline": guidance.baseline.BaselineLaw
 LAWSET_LAWS = ("paper", "smooth")  # the variants LawSet builds
@@ -146,7 +147,7 @@ class LawSet:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(a_utheta, S3) of Thm man_amtheta (ch8_eq:am_theta_prime); S3 = theta_dot."""
         a_ut = -2.0 * r_dot * theta_dot + self.gains.K4 * r * self.sig5.value(theta_dot)
-        return a_ut, np.asarray(theta_dot, dtype=float)
+        return a_ut, theta_dot
 
     # --- link ---------------------------------------------------------------------------
     def link_command(self, e_xi: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -173,5 +174,6 @@ def update_range_bias(
     dt: float,
 ) -> np.ndarray:
     """Integral of ki S1 with anti-windup: clamped to +-bound, frozen where saturated."""
-    step = np.where(frozen, 0.0, ki * s1 * dt)
-    return np.clip(bias + step, -bound, bound)
+    xp = ops(bias, s1, frozen, bound)
+    step = xp.where(frozen, 0.0, ki * s1 * dt)
+    return xp.clip(bias + step, -bound, bound)

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from guidance.xp import ops
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -88,11 +90,11 @@ def radial_priority(
 
     Returns (a_r, a_theta, radial_active, tangential_active).
     """
-    a_r = np.asarray(a_r, dtype=float)
-    a_t = np.asarray(a_t, dtype=float)
-    r_lim = np.clip(a_r, -a_limit, a_limit)
-    room = np.sqrt(np.maximum(a_limit * a_limit - r_lim * r_lim, 0.0))
-    t_lim = np.clip(a_t, -room, room)
+    xp = ops(a_r, a_t)
+    a_r, a_t = xp.asfloat(a_r), xp.asfloat(a_t)
+    r_lim = xp.clip(a_r, -a_limit, a_limit)
+    room = xp.sqrt(xp.maximum(a_limit * a_limit - r_lim * r_lim, 0.0))
+    t_lim = xp.clip(a_t, -room, room)
     return r_lim, t_lim, r_lim != a_r, t_lim != a_t
 
 
@@ -100,10 +102,10 @@ def direction_preserving(
     a_r: np.ndarray, a_t: np.ndarray, a_limit: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Scale (a_r, a_theta) down to the limit keeping its direction (for comparison only)."""
-    a_r = np.asarray(a_r, dtype=float)
-    a_t = np.asarray(a_t, dtype=float)
-    norm = np.hypot(a_r, a_t)
-    scale = np.where(norm > a_limit, a_limit / np.maximum(norm, 1e-300), 1.0)
+    xp = ops(a_r, a_t)
+    a_r, a_t = xp.asfloat(a_r), xp.asfloat(a_t)
+    norm = xp.hypot(a_r, a_t)
+    scale = xp.where(norm > a_limit, a_limit / xp.maximum(norm, 1e-300), 1.0)
     active = scale < 1.0
     return a_r * scale, a_t * scale, active, active
 
@@ -128,23 +130,24 @@ def limit_speed(
     along v is removed, then the new velocity's norm is clipped. Returns the applied
     acceleration, the new velocity and whether the limit acted: (ax, ay, vx1, vy1, active).
     """
-    speed = np.hypot(vx, vy)
-    inv = np.where(speed > 0.0, 1.0 / np.maximum(speed, 1e-300), 0.0)
+    xp = ops(vx, vy, ax, ay)
+    speed = xp.hypot(vx, vy)
+    inv = xp.where(speed > 0.0, 1.0 / xp.maximum(speed, 1e-300), 0.0)
     ux, uy = vx * inv, vy * inv
     a_par = ax * ux + ay * uy
-    allowed = np.maximum((v_limit - speed) / dt, 0.0)
-    excess = np.where(a_par > allowed, a_par - allowed, 0.0)
+    allowed = xp.maximum((v_limit - speed) / dt, 0.0)
+    excess = xp.where(a_par > allowed, a_par - allowed, 0.0)
     ax1 = ax - excess * ux
     ay1 = ay - excess * uy
     vx1 = vx + ax1 * dt
     vy1 = vy + ay1 * dt
-    s1 = np.hypot(vx1, vy1)
+    s1 = xp.hypot(vx1, vy1)
     over = s1 > v_limit
-    k = np.where(over, v_limit / np.maximum(s1, 1e-300), 1.0)
+    k = xp.where(over, v_limit / xp.maximum(s1, 1e-300), 1.0)
     vx1, vy1 = vx1 * k, vy1 * k
     active = over | (excess > 0.0)
-    ax_out = np.where(active, (vx1 - vx) / dt, ax)
-    ay_out = np.where(active, (vy1 - vy) / dt, ay)
+    ax_out = xp.where(active, (vx1 - vx) / dt, ax)
+    ay_out = xp.where(active, (vy1 - vy) / dt, ay)
     return ax_out, ay_out, vx1, vy1, active
 
 
@@ -152,7 +155,8 @@ def limit_rate(
     omega: np.ndarray, alpha: np.ndarray, omega_limit: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Keep |omega| <= omega_limit over one held step: (alpha_applied, omega_new, active)."""
+    xp = ops(omega, alpha)
     w1 = omega + alpha * dt
-    w1c = np.clip(w1, -omega_limit, omega_limit)
+    w1c = xp.clip(w1, -omega_limit, omega_limit)
     active = w1c != w1
-    return np.where(active, (w1c - omega) / dt, alpha), w1c, active
+    return xp.where(active, (w1c - omega) / dt, alpha), w1c, active

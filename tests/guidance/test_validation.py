@@ -84,7 +84,7 @@ def test_guidance_rejects_non_finite_states(stationary) -> None:
         g.step(ok, ok, np.array([np.nan, 0.0]), ok, ok * 10, ok)
     with pytest.raises(ValueError, match="v_p: must be finite"):
         g.step(ok, ok, ok + 2, ok, ok * 10, np.array([0.0, np.inf]))
-    with pytest.raises(ValueError, match="must be a 2-vector"):
+    with pytest.raises(ValueError, match="must be a 2-vector of numbers"):
         g.step(ok, ok, ok + 2, ok, np.zeros(3), ok)
     with pytest.raises(ValueError, match="must not coincide"):
         g.step(ok, ok, ok, ok, ok * 10, ok)
