@@ -62,6 +62,7 @@ class Node:
         self.offset = (n, e, cfg.origin.alt_m - self.origin.alt_m)
         p = self.pos_local()
         self.commander = Commander(self.params, (p[0], p[1], self.ground_local()))
+        self.commander.on_ground = world.grounded[index]
         self.home_global = self._global(self.commander.home)
         self.vehicle = Vehicle(self.params, seed=cfg.seed * 1000 + index, yaw=vc.yaw_rad)
         self.targets: Targets | None = None
@@ -335,6 +336,11 @@ class Emulator:
                 on_ground=w.grounded[i],
                 force=tuple(w.forces[i]),
             )  # type: ignore[arg-type]
+
+    def last_setpoint(self, i: int) -> Setpoint | None:
+        """The last setpoint vehicle i accepted (None before the first)."""
+        with self._lock:
+            return self.nodes[i].commander.setpoint
 
     def link_force(self) -> float:
         """Axial link force [N], tension positive (0 without rigid coupling)."""

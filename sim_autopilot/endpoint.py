@@ -389,7 +389,7 @@ class Endpoint:
 
     def _on_timesync(self, msg: Any, t_us: int) -> None:
         if msg.tc1 == 0:
-            self.send(self.mav.timesync_encode(t_us * 1000, msg.ts1))
+            self.send(self.mav.timesync_encode(max(1, t_us * 1000), msg.ts1))  # 0 means a request
 
     # -- outgoing --------------------------------------------------------------------
     def heartbeat_now(self, t_us: int) -> None:
