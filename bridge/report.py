@@ -25,15 +25,18 @@ def landing_rows(summaries: Sequence[dict[str, Any]]) -> tuple[list[str], list[l
     head = [
         "case", "law", "outcome", "t_land s", "soft", "r_final m", "touchdown m/s",
         "v_rel m/s", "angle err deg", "LOS err deg", "link err deg", "peak a U/A/B m/s^2",
-        "T_S1 stay s", "T_S2/S3 stay s", "bound T_r s", "bound T_theta s",
+        "T_S1 in/stay s", "T_S2|S3 in/stay s", "bound T_r reach/all s",
+        "bound T_theta reach/all s",
     ]  # fmt: skip
     rows = []
     for s in summaries:
         m, b = s["metrics"], s["bounds_s"]
         if s["kind"] == "stationary":
-            t_r, t_th = b.get("T_r"), b.get("T_theta")
+            t_r = f"{_f(b.get('T_r_reach'), '.1f')}/{_f(b.get('T_r'), '.1f')}"
+            t_th = f"{_f(b.get('T_theta_reach'), '.1f')}/{_f(b.get('T_theta'), '.1f')}"
         else:
-            t_r, t_th = b.get("T_r_prime"), b.get("T_theta_prime")
+            t_r = f"{_f(b.get('T_r_prime_reach'), '.1f')}/{_f(b.get('T_r_prime'), '.1f')}"
+            t_th = f"{_f(b.get('T_theta_prime'), '.1f')}/-"
         rows.append(
             [
                 s["case"], s["law"], s["outcome"], _f(s["t_land_s"], ".2f"), _f(s["soft"]),
@@ -41,7 +44,8 @@ def landing_rows(summaries: Sequence[dict[str, Any]]) -> tuple[list[str], list[l
                 _f(s["v_rel_final_mps"], ".4f"), _f(s["landing_angle_error_deg"], "+.3f"),
                 _f(s["los_error_deg"], "+.3f"), _f(s["link_error_deg"], "+.3f"),
                 "/".join(f"{_peak(s, w):.1f}" for w in ("U", "A", "B")),
-                _f(m["T_s1_s"], "t"), _f(m["T_s2_s"], "t"), _f(t_r, ".1f"), _f(t_th, ".1f"),
+                f"{_f(m['T_s1_enter_s'], 't')}/{_f(m['T_s1_s'], 't')}",
+                f"{_f(m['T_s2_enter_s'], 't')}/{_f(m['T_s2_s'], 't')}", t_r, t_th,
             ]
         )  # fmt: skip
     return head, rows
