@@ -14,6 +14,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_sim",
     "sim_autopilot.cli",
     "bridge.cmd_montecarlo",
+    "bridge.cmd_fly",
+    "bridge.cmd_platform",
 )
 
 

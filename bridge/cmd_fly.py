@@ -1,0 +1,178 @@
+"""`tandem fly`: fly one scenario case with two autopilots, the platform feed and Rerun.
+
+Defaults follow PX4 SITL: vehicle A on udpin:127.0.0.1:14540, B on udpin:127.0.0.1:14541
+(any pymavlink URL is accepted); the platform on Zenoh key `tandem/platform/state`, this
+process listening on tcp/127.0.0.1:7447 in peer mode (publishers connect to it; give
+--zenoh-connect for a router or a listening publisher). Writes runs/<id>/ (summary.json,
+telemetry.jsonl, series.npz, engagement.rrd) and prints the landing report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from bridge.links import AutopilotLink
+from bridge.outputs import OutputExistsError, run_dir
+from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, open_session
+from bridge.recorder import Recorder
+from bridge.service import Mission, MissionConfig, Outcome
+from guidance.scenarios import Case, ScenarioError, load_scenario
+
+DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
+
+
+def add_mission_arguments(p: argparse.ArgumentParser) -> None:
+    """Options shared by fly, demo and pil."""
+    p.add_argument("--law", choices=("paper", "smooth"), help="override the scenario's law")
+    p.add_argument("--mode", dest="setpoint_mode", choices=("accel", "track"), default="track",
+                   help="setpoints: accel (paper interface) or track (PX4 position control)")
+    p.add_argument("--rate", type=float, default=100.0, help="guidance loop rate [Hz]")
+    p.add_argument("--altitude", type=float, default=10.0, help="mission height [m]")
+    p.add_argument("--end", choices=("land", "hold"), default="land",
+                   help="after delivery: land on the platform or hold")
+    p.add_argument("--telemetry-timeout", type=float, default=0.3, help="[s]")
+    p.add_argument("--platform-timeout", type=float, default=0.3, help="[s]")
+    p.add_argument("--link-tolerance", type=float, default=0.5, help="|A-B| - L bound [m]")
+    p.add_argument("--geofence", type=float, default=1000.0, help="radius about origin [m]")
+    p.add_argument("--terminal-radius", type=float, default=None,
+                   help="range at which the delivery is made [m] (default: scenario r_land)")
+    p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
+    p.add_argument("--set-failsafe-hold", action="store_true",
+                   help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles")
+    p.add_argument("--out", help="output directory (default runs/<timestamp>)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--no-rrd", action="store_true", help="do not write engagement.rrd")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
+    p.add_argument("--connect", metavar="URL", help="stream to a remote Rerun viewer")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly a scenario with two MAVLink autopilots")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    p.add_argument("--case", default="thetaL-90")
+    p.add_argument("--a", default="udpin:127.0.0.1:14540", help="vehicle A (pymavlink URL)")
+    p.add_argument("--b", default="udpin:127.0.0.1:14541", help="vehicle B (pymavlink URL)")
+    p.add_argument("--platform-key", default=DEFAULT_KEY)
+    p.add_argument("--zenoh-listen", action="append", default=None, metavar="ENDPOINT")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--lockstep", action="store_true",
+                   help="the vehicles are an emulator in lockstep: pace by their telemetry")
+    add_mission_arguments(p)
+    p.set_defaults(func=run)
+
+
+def load_case(scenario: str, name: str, law: str | None) -> Case:
+    case = load_scenario(scenario).case(name)
+    return case.with_law(law) if law else case
+
+
+def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> MissionConfig:
+    if args.t_max is not None:
+        case = replace(case, sim=replace(case.sim, t_max=args.t_max))
+    kw: dict[str, Any] = {
+        "case": case,
+        "setpoint_mode": args.setpoint_mode,
+        "rate_hz": args.rate,
+        "altitude_m": args.altitude,
+        "end": args.end,
+        "lockstep": getattr(args, "lockstep", False),
+        "telemetry_timeout_s": args.telemetry_timeout,
+        "platform_timeout_s": args.platform_timeout,
+        "link_tolerance_m": args.link_tolerance,
+        "geofence_m": args.geofence,
+        "r_terminal_m": args.terminal_radius,
+        "set_failsafe_hold": args.set_failsafe_hold,
+    }
+    kw.update(over)
+    return MissionConfig(**kw)
+
+
+def fly(
+    cfg: MissionConfig,
+    url_a: str,
+    url_b: str,
+    out: Path,
+    key: str = DEFAULT_KEY,
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    rrd: bool = True,
+    spawn: bool = False,
+    viewer: str | None = None,
+    links: tuple[AutopilotLink, AutopilotLink] | None = None,
+    log: Any = print,
+) -> Outcome:
+    """Open the links, the Zenoh session and the recorder; run one mission; close all."""
+    link_a, link_b = links or (AutopilotLink(url_a, "A"), AutopilotLink(url_b, "B"))
+    session = open_session(listen, connect)
+    feed = PlatformFeed(session, key)
+    clock = SimClock(session) if cfg.lockstep else None
+    rec = Recorder(out / "engagement.rrd" if rrd else None, spawn=spawn, connect=viewer)
+    try:
+        mission = Mission(cfg, link_a, link_b, feed, out, rec, clock, log=log)
+        return mission.run()
+    finally:
+        feed.close()
+        session.close()
+        link_a.close()
+        link_b.close()
+
+
+def report(outcome: Outcome, out: Path) -> str:
+    """The landing report (text)."""
+    s = outcome.summary
+
+    def f(x: Any, fmt: str = ".3f") -> str:
+        return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+    lines = [
+        f"== {s.get('scenario')} / {s.get('case')} ({s.get('law')} law, {s.get('setpoint_mode')} "
+        f"setpoints) ==",
+        f"  outcome            {'DELIVERED' if outcome.delivered else 'NOT DELIVERED'}"
+        f" - {outcome.reason} (final state {outcome.state})",
+        f"  landing time       {f(s.get('t_land_s'), '.2f')} s after engagement",
+        f"  final range        {f(s.get('r_final_m'), '.4f')} m",
+        f"  relative speed     {f(s.get('v_rel_final_mps'))} m/s",
+        f"  landing-angle err  {f(s.get('landing_angle_error_deg'))} deg",
+    ]
+    if s.get("los_error_deg") is not None:
+        lines.append(f"  LOS error          {f(s.get('los_error_deg'))} deg")
+    lines.append(f"  link error         {f(s.get('link_error_deg'))} deg; "
+                 f"max | |A-B| - L | {f(s.get('link_length_max_error_m'), '.4f')} m")
+    pk = s.get("peak_accel_mps2") or {}
+    if pk:
+        lines.append("  peak accel [m/s^2] " + ", ".join(
+            f"{k} ({f(v[0], '.1f')}, {f(v[1], '.1f')})" for k, v in pk.items()))
+    term = s.get("terminal") or {}
+    if "touchdown_range_m" in term:
+        lines.append(f"  touchdown          range {f(term['touchdown_range_m'])} m, link error "
+                     f"{f(term['touchdown_link_error_deg'])} deg, {f(term['touchdown_t_s'], '.2f')} s")
+    b = s.get("bounds_s") or {}
+    if b:
+        lines.append("  theorem bounds [s] " + ", ".join(
+            f"{k} {f(v, '.2f') if isinstance(v, float) else v}" for k, v in b.items()
+            if isinstance(v, float | int | type(None))))
+    if s.get("safety"):
+        lines.append(f"  safety             {s['safety'].get('reason')}")
+    lines.append(f"  recording          {out / 'engagement.rrd'}")
+    lines.append(f"  summary            {out / 'summary.json'}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        case = load_case(args.scenario, args.case, args.law)
+        cfg = mission_config(args, case)
+        out = run_dir(args.out, args.force)
+    except (ScenarioError, ValueError, OutputExistsError) as exc:
+        print(f"tandem fly: {exc}", file=sys.stderr)
+        return 2
+    listen = args.zenoh_listen if args.zenoh_listen is not None else ["tcp/127.0.0.1:7447"]
+    outcome = fly(cfg, args.a, args.b, out, args.platform_key, listen, args.zenoh_connect,
+                  rrd=not args.no_rrd, spawn=args.spawn, viewer=args.connect)  # fmt: skip
+    print(report(outcome, out))
+    return 0 if outcome.delivered else 1

@@ -1,0 +1,115 @@
+"""Frames: each vehicle's local NED -> one common NED frame -> the paper's X-Y plane.
+
+Written once, used everywhere (SPEC section 1):
+
+- The paper frame is the horizontal plane of the common NED frame with **X = North,
+  Y = East**; the paper's counter-clockwise angles are NED yaw angles. Altitude is kept
+  apart (the paper is planar): `down` stays in NED.
+- Every vehicle reports LOCAL_POSITION_NED relative to its *own* origin
+  (GPS_GLOBAL_ORIGIN). The common frame is a chosen geodetic origin (by default vehicle
+  A's); a vehicle's local position goes through WGS84 (PX4's azimuthal equidistant
+  projection, as `MapProjection` does) into the common frame, and back for setpoints.
+  Origins are never assumed to coincide.
+- Velocities and accelerations are translated unchanged: the meridian convergence between
+  origins a few km apart rotates them by < 1e-4 rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+EARTH_RADIUS_M = 6371000.0  # PX4 CONSTANTS_RADIUS_OF_EARTH
+
+
+@dataclass(frozen=True)
+class Geodetic:
+    """A WGS84 point: latitude, longitude in degrees, altitude AMSL in metres."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("lat_deg", "lon_deg", "alt_m"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name}: must be finite (got {getattr(self, name)!r})")
+        if not -90.0 < self.lat_deg < 90.0:
+            raise ValueError(f"lat_deg: must be in (-90, 90) (got {self.lat_deg})")
+        if not -180.0 <= self.lon_deg <= 180.0:
+            raise ValueError(f"lon_deg: must be in [-180, 180] (got {self.lon_deg})")
+
+    @classmethod
+    def from_mavlink(cls, lat_e7: int, lon_e7: int, alt_mm: int) -> Geodetic:
+        """From the integer fields of GPS_GLOBAL_ORIGIN / HOME_POSITION."""
+        return cls(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
+
+
+def project(origin: Geodetic, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    """(north, east) in metres of (lat, lon) from `origin` (azimuthal equidistant)."""
+    lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
+    cos_dlon = math.cos(lon - lon0)
+    arg = math.sin(lat0) * sin_lat + math.cos(lat0) * cos_lat * cos_dlon
+    c = math.acos(max(-1.0, min(1.0, arg)))
+    k = 1.0 if abs(c) < 1e-12 else c / math.sin(c)
+    north = k * (math.cos(lat0) * sin_lat - math.sin(lat0) * cos_lat * cos_dlon) * EARTH_RADIUS_M
+    east = k * cos_lat * math.sin(lon - lon0) * EARTH_RADIUS_M
+    return north, east
+
+
+def reproject(origin: Geodetic, north: float, east: float) -> tuple[float, float]:
+    """(lat, lon) in degrees of the point (north, east) metres from `origin`."""
+    lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
+    x, y = north / EARTH_RADIUS_M, east / EARTH_RADIUS_M
+    c = math.hypot(x, y)
+    if c < 1e-15:
+        return origin.lat_deg, origin.lon_deg
+    sin_c, cos_c = math.sin(c), math.cos(c)
+    lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
+    lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
+    return math.degrees(lat), math.degrees(lon)
+
+
+@dataclass(frozen=True)
+class CommonFrame:
+    """The one NED frame the bridge works in, anchored at a geodetic origin."""
+
+    origin: Geodetic
+
+    def from_local(self, local_origin: Geodetic, ned: np.ndarray) -> np.ndarray:
+        """A position in a frame anchored at `local_origin` -> this frame (3-vector)."""
+        n, e, d = (float(x) for x in ned)
+        if local_origin == self.origin:
+            return np.array([n, e, d])
+        lat, lon = reproject(local_origin, n, e)
+        n1, e1 = project(self.origin, lat, lon)
+        return np.array([n1, e1, d + (self.origin.alt_m - local_origin.alt_m)])
+
+    def to_local(self, local_origin: Geodetic, ned: np.ndarray) -> np.ndarray:
+        """A position in this frame -> the frame anchored at `local_origin` (3-vector)."""
+        return CommonFrame(local_origin).from_local(self.origin, ned)
+
+    def from_global(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+        """A WGS84 point -> this frame (3-vector)."""
+        n, e = project(self.origin, lat_deg, lon_deg)
+        return np.array([n, e, self.origin.alt_m - alt_m])
+
+
+def origin_from_home(home: Geodetic, home_local: np.ndarray) -> Geodetic:
+    """The local origin implied by HOME_POSITION's global point and its local (x, y, z)."""
+    lat, lon = reproject(home, -float(home_local[0]), -float(home_local[1]))
+    return Geodetic(lat, lon, home.alt_m + float(home_local[2]))
+
+
+def ned_to_paper(v_ned: np.ndarray) -> np.ndarray:
+    """The horizontal part of an NED vector as a paper-frame 2-vector (X = N, Y = E)."""
+    return np.array([float(v_ned[0]), float(v_ned[1])])
+
+
+def paper_to_ned(v_xy: np.ndarray, down: float = 0.0) -> np.ndarray:
+    """A paper-frame 2-vector as an NED 3-vector with the given down component."""
+    return np.array([float(v_xy[0]), float(v_xy[1]), float(down)])

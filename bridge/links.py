@@ -1,0 +1,476 @@
+"""One autopilot connection over MAVLink (pymavlink): heartbeat, arm, mode, setpoints,
+telemetry, parameters. PX4 semantics (WIRE.md).
+
+The shape follows MAVSDK's plugins: verbs as methods (`arm`, `set_mode`, `takeoff`,
+`land`, `send_setpoint`, `get_param`), expected outcomes as `Result` values, never
+exceptions. Nothing here blocks on its own: `poll()` drains the socket and updates the
+latest telemetry; the blocking verbs call `poll()` and an optional `tick` (the caller's
+setpoint streaming) while they wait, so a vehicle is never left without setpoints.
+
+Telemetry is stamped twice: the vehicle's `time_boot_ms` (the clock that matters for
+lockstep and for durations, WIRE.md) and the local monotonic arrival time.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import os
+import select
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, as PX4 speaks on its API port
+
+from pymavlink import mavutil  # noqa: E402
+
+from bridge.frames import Geodetic, origin_from_home  # noqa: E402
+
+mavutil.set_dialect("common")
+mavlink = mavutil.mavlink
+
+AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
+CUSTOM_MODE_ENABLED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+# PX4 (main, sub) modes (WIRE.md).
+Mode = tuple[int, int]
+POSCTL: Mode = (3, 0)
+OFFBOARD: Mode = (6, 0)
+HOLD: Mode = (4, 3)
+TAKEOFF: Mode = (4, 2)
+LAND: Mode = (4, 6)
+RTL: Mode = (4, 5)
+MODE_NAMES = {
+    (1, 0): "MANUAL", (2, 0): "ALTCTL", POSCTL: "POSCTL", OFFBOARD: "OFFBOARD", (5, 0): "ACRO",
+    (7, 0): "STABILIZED", (4, 1): "AUTO.READY", TAKEOFF: "AUTO.TAKEOFF", HOLD: "AUTO.LOITER",
+    (4, 4): "AUTO.MISSION", RTL: "AUTO.RTL", LAND: "AUTO.LAND",
+}  # fmt: skip
+
+LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
+
+
+class Result(enum.Enum):
+    """Outcome of a verb (MAV_RESULT plus the link's own outcomes)."""
+
+    SUCCESS = "success"
+    TEMPORARILY_REJECTED = "temporarily rejected"
+    DENIED = "denied"
+    UNSUPPORTED = "unsupported"
+    FAILED = "failed"
+    IN_PROGRESS = "in progress"
+    CANCELLED = "cancelled"
+    TIMEOUT = "timeout"
+    NO_SYSTEM = "no system"
+    NOT_CONFIRMED = "accepted but not confirmed by the heartbeat"
+
+
+_MAV_RESULT = {
+    mavlink.MAV_RESULT_ACCEPTED: Result.SUCCESS,
+    mavlink.MAV_RESULT_TEMPORARILY_REJECTED: Result.TEMPORARILY_REJECTED,
+    mavlink.MAV_RESULT_DENIED: Result.DENIED,
+    mavlink.MAV_RESULT_UNSUPPORTED: Result.UNSUPPORTED,
+    mavlink.MAV_RESULT_FAILED: Result.FAILED,
+    mavlink.MAV_RESULT_IN_PROGRESS: Result.IN_PROGRESS,
+    6: Result.CANCELLED,  # MAV_RESULT_CANCELLED (newer dialects)
+}
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """One LOCAL_POSITION_NED sample in the vehicle's own frame."""
+
+    t_boot_ms: int
+    pos: np.ndarray  # (3,) m, NED about the vehicle's origin
+    vel: np.ndarray  # (3,) m/s
+    t_rx: float  # local monotonic arrival time, s
+
+
+@dataclass
+class Setpoint:
+    """A SET_POSITION_TARGET_LOCAL_NED in the vehicle's own LOCAL_NED frame.
+
+    `type_mask` bit = 1 ignores the field (WIRE.md). Built by `bridge.setpoints`.
+    """
+
+    type_mask: int
+    pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw: float = 0.0
+    yaw_rate: float = 0.0
+
+    def is_finite(self) -> bool:
+        return bool(
+            np.all(np.isfinite(self.pos))
+            and np.all(np.isfinite(self.vel))
+            and np.all(np.isfinite(self.acc))
+        )
+
+
+@dataclass
+class Heartbeat:
+    mode: Mode
+    armed: bool
+    system_status: int
+    autopilot: int
+    t_rx: float
+
+
+class AutopilotLink:
+    """One autopilot (one MAVLink system, component 1) on one pymavlink connection."""
+
+    def __init__(
+        self,
+        url: str,
+        name: str,
+        source_system: int = 245,
+        source_component: int = 191,
+        on_message: Callable[[str, Any], None] | None = None,
+    ) -> None:
+        self.url, self.name = url, name
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=source_system, source_component=source_component, dialect="common"
+        )
+        self.on_message = on_message
+        self.sysid: int | None = None
+        self.heartbeat: Heartbeat | None = None
+        self.kin: Kinematics | None = None
+        self.landed_state = LANDED_UNDEFINED
+        self.origin: Geodetic | None = None
+        self.origin_source = ""
+        self.home: Geodetic | None = None
+        self.home_local: np.ndarray | None = None
+        self.global_alt_m: float | None = None
+        self.last_t_boot_ms = 0
+        self.link_force_n: float | None = None
+        self.statustext: list[str] = []
+        self._acks: list[tuple[int, int, float]] = []
+        self._params: dict[str, float] = {}
+        self._last_hb_sent = -1.0
+        self.rx_count = 0
+        self.bad_count = 0
+
+    # ------------------------------------------------------------------ receive
+
+    def fileno(self) -> int:
+        return self.conn.port.fileno()
+
+    def poll(self) -> int:
+        """Drain every pending message; returns how many were taken in."""
+        n = 0
+        while True:
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, struct.error, ValueError, IndexError):
+                self.bad_count += 1
+                continue
+            if msg is None:
+                break
+            n += 1
+            self._take(msg)
+        return n
+
+    def _take(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.bad_count += 1
+            return
+        src = msg.get_srcSystem()
+        if msg.get_srcComponent() != 1 or (self.sysid is not None and src != self.sysid):
+            return
+        now = time.monotonic()
+        if mtype == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                return
+            if self.sysid is None:
+                self.sysid = src
+                self.conn.target_system, self.conn.target_component = src, 1
+            self.heartbeat = Heartbeat(
+                mode=_decode_mode(msg.base_mode, msg.custom_mode),
+                armed=bool(msg.base_mode & SAFETY_ARMED),
+                system_status=msg.system_status,
+                autopilot=msg.autopilot,
+                t_rx=now,
+            )
+        elif self.sysid is None:
+            return
+        self.rx_count += 1
+        if mtype == "LOCAL_POSITION_NED":
+            vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            # keep a NaN sample: the safety layer must see it and hold
+            self.kin = Kinematics(
+                t_boot_ms=int(msg.time_boot_ms),
+                pos=np.array(vals[:3], dtype=float),
+                vel=np.array(vals[3:], dtype=float),
+                t_rx=now,
+            )
+            self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
+        elif mtype == "COMMAND_ACK":
+            self._acks.append((msg.command, msg.result, now))
+        elif mtype == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+        elif mtype == "GPS_GLOBAL_ORIGIN":
+            try:
+                self.origin = Geodetic.from_mavlink(msg.latitude, msg.longitude, msg.altitude)
+                self.origin_source = "GPS_GLOBAL_ORIGIN"
+            except ValueError:
+                pass
+        elif mtype == "HOME_POSITION":
+            try:
+                self.home = Geodetic.from_mavlink(msg.latitude, msg.longitude, msg.altitude)
+                self.home_local = np.array([msg.x, msg.y, msg.z], dtype=float)
+            except ValueError:
+                pass
+            if self.origin is None and self.home is not None and self.home_local is not None:
+                self.origin = origin_from_home(self.home, self.home_local)
+                self.origin_source = "HOME_POSITION"
+        elif mtype == "GLOBAL_POSITION_INT":
+            self.global_alt_m = msg.alt * 1e-3
+            self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
+        elif mtype == "PARAM_VALUE":
+            self._params[_param_name(msg.param_id)] = _param_decode(msg.param_value, msg.param_type)
+        elif mtype == "NAMED_VALUE_FLOAT" and _param_name(msg.name) == "LINK_N":
+            self.link_force_n = float(msg.value)
+        elif mtype == "STATUSTEXT":
+            self.statustext.append(str(msg.text))
+        if self.on_message is not None:
+            self.on_message(self.name, msg)
+
+    def telemetry_age_s(self, now_ms: int) -> float:
+        """Age of the latest LOCAL_POSITION_NED on the vehicle clock (inf if none)."""
+        if self.kin is None:
+            return math.inf
+        return max(0.0, (now_ms - self.kin.t_boot_ms) * 1e-3)
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.heartbeat and self.heartbeat.armed)
+
+    @property
+    def mode(self) -> Mode | None:
+        return self.heartbeat.mode if self.heartbeat else None
+
+    # ------------------------------------------------------------------ send
+
+    def send_heartbeat(self, now: float | None = None) -> None:
+        """Our own 1 Hz heartbeat (onboard controller), as MAVSDK sends."""
+        now = time.monotonic() if now is None else now
+        if now - self._last_hb_sent >= 1.0:
+            self._last_hb_sent = now
+            self.conn.mav.heartbeat_send(
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+            )
+
+    def send_setpoint(self, sp: Setpoint, t_boot_ms: int) -> bool:
+        """Send one setpoint in LOCAL_NED; refuses (False) a non-finite one."""
+        if self.sysid is None or not sp.is_finite():
+            return False
+        p, v, a = sp.pos, sp.vel, sp.acc
+        self.conn.mav.set_position_target_local_ned_send(
+            int(t_boot_ms) & 0xFFFFFFFF, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, sp.type_mask,
+            float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
+            float(a[0]), float(a[1]), float(a[2]), float(sp.yaw), float(sp.yaw_rate),
+        )  # fmt: skip
+        return True
+
+    def send_command(self, command: int, params: tuple[float, ...], confirmation: int = 0) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.conn.mav.command_long_send(self.sysid or 0, 1, command, confirmation, *p)
+
+    # ------------------------------------------------------------------ verbs
+
+    def wait_heartbeat(self, timeout: float, tick: Callable[[], None] | None = None) -> Result:
+        """Wait for the first heartbeat of a PX4 autopilot on component 1."""
+        ok = self._wait(lambda: self.heartbeat is not None, timeout, tick)
+        if not ok:
+            return Result.NO_SYSTEM
+        return Result.SUCCESS
+
+    def command(
+        self,
+        command: int,
+        params: tuple[float, ...],
+        timeout: float = 3.0,
+        retries: int = 3,
+        tick: Callable[[], None] | None = None,
+    ) -> Result:
+        """COMMAND_LONG and its COMMAND_ACK (matched by command; duplicates tolerated)."""
+        if self.sysid is None:
+            return Result.NO_SYSTEM
+        per_try = timeout / max(1, retries)
+        for attempt in range(max(1, retries)):
+            t_sent = time.monotonic()
+            self.send_command(command, params, confirmation=attempt)
+            got: list[int] = []
+
+            def acked(t_sent: float = t_sent, got: list[int] = got) -> bool:
+                for i, (cmd, res, t_rx) in enumerate(self._acks):
+                    if cmd == command and t_rx >= t_sent and res != mavlink.MAV_RESULT_IN_PROGRESS:
+                        got.append(res)
+                        del self._acks[: i + 1]
+                        return True
+                return False
+
+            if self._wait(acked, per_try, tick):
+                return _MAV_RESULT.get(got[0], Result.FAILED)
+        return Result.TIMEOUT
+
+    def arm(self, tick: Callable[[], None] | None = None) -> Result:
+        res = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), tick=tick)
+        if res is Result.SUCCESS and not self._wait(lambda: self.armed, 2.0, tick):
+            return Result.NOT_CONFIRMED
+        return res
+
+    def disarm(self, force: bool = False, tick: Callable[[], None] | None = None) -> Result:
+        return self.command(
+            mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 21196.0 if force else 0.0), tick=tick
+        )
+
+    def set_mode(
+        self, mode: Mode, tick: Callable[[], None] | None = None, confirm_s: float = 2.0
+    ) -> Result:
+        """DO_SET_MODE(base CUSTOM, main, sub); success once the heartbeat shows the mode."""
+        res = self.command(
+            mavlink.MAV_CMD_DO_SET_MODE, (float(CUSTOM_MODE_ENABLED), *map(float, mode)), tick=tick
+        )
+        if res is not Result.SUCCESS:
+            return res
+        if not self._wait(lambda: self.mode == mode, confirm_s, tick):
+            return Result.NOT_CONFIRMED
+        return Result.SUCCESS
+
+    def request_hold(self) -> None:
+        """Fire-and-forget DO_SET_MODE to Hold (the safety path never waits)."""
+        self.send_command(mavlink.MAV_CMD_DO_SET_MODE, (float(CUSTOM_MODE_ENABLED), *HOLD))
+
+    def takeoff(self, alt_amsl_m: float, tick: Callable[[], None] | None = None) -> Result:
+        nan = math.nan
+        return self.command(
+            mavlink.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, nan, nan, nan, alt_amsl_m), tick=tick
+        )
+
+    def land(self, tick: Callable[[], None] | None = None) -> Result:
+        nan = math.nan
+        return self.command(mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, nan, nan, nan, nan), tick=tick)
+
+    def request_message(self, msg_id: int, tick: Callable[[], None] | None = None) -> Result:
+        return self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, (float(msg_id),), tick=tick)
+
+    def set_message_interval(
+        self, msg_id: int, rate_hz: float, tick: Callable[[], None] | None = None
+    ) -> Result:
+        return self.command(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), 1e6 / rate_hz), tick=tick
+        )
+
+    def get_param(
+        self, name: str, timeout: float = 2.0, tick: Callable[[], None] | None = None
+    ) -> float | None:
+        """PARAM_REQUEST_READ by name; the value (INT32 decoded byte-wise, as PX4 sends)."""
+        if self.sysid is None:
+            return None
+        self._params.pop(name, None)
+        for _ in range(3):
+            self.conn.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
+            if self._wait(lambda: name in self._params, timeout / 3, tick):
+                return self._params[name]
+        return None
+
+    def set_param(
+        self,
+        name: str,
+        value: float,
+        integer: bool,
+        timeout: float = 2.0,
+        tick: Callable[[], None] | None = None,
+    ) -> Result:
+        """PARAM_SET (INT32 byte-wise); success when the PARAM_VALUE echo carries it."""
+        if self.sysid is None:
+            return Result.NO_SYSTEM
+        if integer:
+            wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+            ptype = mavlink.MAV_PARAM_TYPE_INT32
+        else:
+            wire, ptype = float(value), mavlink.MAV_PARAM_TYPE_REAL32
+        self._params.pop(name, None)
+        for _ in range(3):
+            self.conn.mav.param_set_send(self.sysid, 1, name.encode(), wire, ptype)
+            if self._wait(lambda: name in self._params, timeout / 3, tick):
+                ok = abs(self._params[name] - value) <= 1e-6 * max(1.0, abs(value))
+                return Result.SUCCESS if ok else Result.DENIED
+        return Result.TIMEOUT
+
+    def resolve_origin(self, timeout: float, tick: Callable[[], None] | None = None) -> Result:
+        """Find the vehicle's local origin: GPS_GLOBAL_ORIGIN, else HOME_POSITION."""
+        if self.origin is not None:
+            return Result.SUCCESS
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for msg_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+                self.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, (float(msg_id),))
+            if self._wait(lambda: self.origin is not None, 0.5, tick):
+                return Result.SUCCESS
+        return Result.TIMEOUT
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+    # ------------------------------------------------------------------ waiting
+
+    def _wait(self, cond: Callable[[], bool], timeout: float, tick: Callable[[], None] | None) -> bool:
+        deadline = time.monotonic() + timeout
+        while True:
+            self.poll()
+            if cond():
+                return True
+            if tick is not None:
+                tick()
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return False
+            wait_readable([self], min(left, 0.01))
+
+
+def wait_readable(links: list[AutopilotLink], timeout: float) -> bool:
+    """Block until one of the links has data or `timeout` passes."""
+    try:
+        r, _, _ = select.select([link.fileno() for link in links], [], [], max(0.0, timeout))
+    except (OSError, ValueError):
+        time.sleep(max(0.0, timeout))
+        return False
+    return bool(r)
+
+
+def _decode_mode(base_mode: int, custom_mode: int) -> Mode:
+    if not base_mode & CUSTOM_MODE_ENABLED:
+        return (0, 0)
+    return ((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
+
+def mode_name(mode: Mode | None) -> str:
+    if mode is None:
+        return "unknown"
+    return MODE_NAMES.get(mode, f"{mode[0]}.{mode[1]}")
+
+
+def _param_name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).rstrip("\x00")
+
+
+def _param_decode(wire: float, ptype: int) -> float:
+    """PX4 sends INT32 values byte-wise in the float field."""
+    if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32):
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    if ptype in (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16):
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)

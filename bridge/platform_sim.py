@@ -1,0 +1,275 @@
+"""The simulated landing platform: `tandem platform` and the template for a real one.
+
+A profile is the platform's initial state (paper frame, X = North, Y = East, about the
+publisher's stated origin) and a list of maneuver segments (duration, lateral and
+longitudinal acceleration as in SPEC section 3); the last segment lasts forever. The
+motion uses the reference simulator's model (`guidance.platform.rk4_step`, 10 ms steps).
+
+Clocks: in real time the publisher stamps UNIX time and publishes at `rate_hz`, moving
+from its own start. In lockstep (`clock_key` given) it follows the mission clock the
+bridge publishes: it sits at its initial position (zero velocity) until the engagement
+starts, then moves from its initial state; it publishes at `rate_hz` of mission time on
+boundaries counted from the engagement (so which sample a cycle sees is deterministic).
+
+A TOML profile:
+
+    [platform]
+    position_m = [-30.0, 100.0]   # paper frame about the origin
+    speed_mps = 2.0
+    heading_deg = 235.0
+    down_m = 0.0                  # deck height: NED down about the origin
+    origin = [47.397742, 8.545594, 488.0]
+    [[segments]]
+    duration_s = 10.0
+    lateral_mps2 = 0.5
+    longitudinal_mps2 = 0.5
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from bridge.frames import Geodetic
+from bridge.platform import (
+    CLOCK_SIM,
+    CLOCK_UNIX,
+    PlatformMessageError,
+    PlatformState,
+    decode_clock,
+)
+from guidance.platform import Maneuver, acceleration, rk4_step
+from guidance.scenarios import Case
+
+DEFAULT_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # PX4 SITL's default home
+STEP_S = 0.01
+
+
+@dataclass(frozen=True)
+class Segment:
+    duration_s: float  # inf for the last
+    maneuver: Maneuver
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Where the platform starts and how it moves."""
+
+    p0: np.ndarray
+    v0: np.ndarray
+    segments: tuple[Segment, ...] = field(default_factory=lambda: (Segment(math.inf, Maneuver()),))
+    down_m: float = 0.0
+    origin: Geodetic = DEFAULT_ORIGIN
+
+    @property
+    def stationary(self) -> bool:
+        moving = any(s.maneuver.magnitude > 0.0 for s in self.segments)
+        return not moving and float(np.hypot(*self.v0)) == 0.0
+
+    @property
+    def a_max(self) -> float:
+        return max(s.maneuver.magnitude for s in self.segments)
+
+    @classmethod
+    def from_case(cls, case: Case, origin: Geodetic = DEFAULT_ORIGIN, down_m: float = 0.0) -> Profile:
+        ini = case.initial
+        return cls(
+            p0=np.array(ini.p_p, float),
+            v0=np.array(ini.v_p, float),
+            segments=(Segment(math.inf, case.maneuver),),
+            down_m=down_m,
+            origin=origin,
+        )
+
+
+def load_profile(path: str | Path) -> Profile:
+    """A TOML profile (see the module docstring); errors name the field and rule."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{p}: cannot read profile: {exc}") from None
+    plat = data.get("platform", {})
+
+    def num(table: dict, key: str, default: float | None, where: str) -> float:
+        v = table.get(key, default)
+        if v is None:
+            raise ValueError(f"{p}: {where}.{key}: is required")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"{p}: {where}.{key}: must be a finite number (got {v!r})")
+        return float(v)
+
+    pos = plat.get("position_m", [0.0, 0.0])
+    if not (isinstance(pos, list) and len(pos) == 2):
+        raise ValueError(f"{p}: platform.position_m: must be a list of two numbers")
+    speed = num(plat, "speed_mps", 0.0, "platform")
+    if speed < 0.0:
+        raise ValueError(f"{p}: platform.speed_mps: must be >= 0 (got {speed})")
+    hdg = math.radians(num(plat, "heading_deg", 0.0, "platform"))
+    origin = DEFAULT_ORIGIN
+    if "origin" in plat:
+        o = plat["origin"]
+        if not (isinstance(o, list) and len(o) == 3):
+            raise ValueError(f"{p}: platform.origin: must be [lat_deg, lon_deg, alt_m]")
+        origin = Geodetic(float(o[0]), float(o[1]), float(o[2]))
+    segs = []
+    raw = data.get("segments", [])
+    if not isinstance(raw, list):
+        raise ValueError(f"{p}: segments: must be an array of tables")
+    cap = num(plat, "speed_cap_mps", 20.0, "platform")
+    for i, s in enumerate(raw):
+        dur = num(s, "duration_s", math.inf if i == len(raw) - 1 else None, f"segments[{i}]")
+        if not dur > 0.0:
+            raise ValueError(f"{p}: segments[{i}].duration_s: must be > 0 (got {dur})")
+        segs.append(
+            Segment(
+                dur,
+                Maneuver(
+                    num(s, "lateral_mps2", 0.0, f"segments[{i}]"),
+                    num(s, "longitudinal_mps2", 0.0, f"segments[{i}]"),
+                    cap,
+                ),
+            )
+        )
+    if not segs:
+        segs = [Segment(math.inf, Maneuver(0.0, 0.0, cap))]
+    return Profile(
+        p0=np.array([float(pos[0]), float(pos[1])]),
+        v0=np.array([speed * math.cos(hdg), speed * math.sin(hdg)]),
+        segments=tuple(segs),
+        down_m=num(plat, "down_m", 0.0, "platform"),
+        origin=origin,
+    )
+
+
+class PlatformModel:
+    """The profile's motion, advanced in fixed 10 ms RK4 steps."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        self.reset()
+
+    def reset(self) -> None:
+        self.t = 0.0
+        self.k = 0
+        self.p = self.profile.p0.copy()
+        self.v = self.profile.v0.copy()
+
+    def maneuver(self) -> Maneuver:
+        t_end = 0.0
+        for s in self.profile.segments:
+            t_end += s.duration_s
+            if self.t < t_end - 1e-9:
+                return s.maneuver
+        return self.profile.segments[-1].maneuver
+
+    def advance_to(self, t: float) -> None:
+        while self.t < t - 1e-9:
+            m = self.maneuver()
+            px, py, vx, vy = rk4_step(self.p[0], self.p[1], self.v[0], self.v[1], m, STEP_S)
+            self.p = np.array([float(px), float(py)])
+            self.v = np.array([float(vx), float(vy)])
+            self.k += 1
+            self.t = self.k * STEP_S
+
+    def state(self, seq: int, stamp_us: int, clock: int, moving: bool = True) -> PlatformState:
+        prof = self.profile
+        if moving:
+            ax, ay = acceleration(self.v[0], self.v[1], self.maneuver())
+            vel, acc = self.v, np.array([float(ax), float(ay)])
+        else:
+            vel, acc = np.zeros(2), np.zeros(2)
+        return PlatformState(
+            seq=seq,
+            stamp_us=stamp_us,
+            clock=clock,
+            origin=prof.origin,
+            pos_ned=np.array([self.p[0], self.p[1], prof.down_m]),
+            vel_ned=np.array([vel[0], vel[1], 0.0]),
+            acc_ned=np.array([acc[0], acc[1], 0.0]),
+            a_max=prof.a_max,
+            heading_deg=math.degrees(math.atan2(self.v[1], self.v[0])),
+            stationary=prof.stationary,
+        )
+
+
+class PlatformPublisher:
+    """Publishes a profile on Zenoh, in real time or on the mission clock."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        profile: Profile,
+        key: str,
+        rate_hz: float = 50.0,
+        clock_key: str | None = None,
+        fault: str | None = None,
+        fault_at_s: float = math.inf,
+    ) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz: must be > 0 (got {rate_hz})")
+        if fault not in (None, "nan", "stop"):
+            raise ValueError(f"fault: must be 'nan' or 'stop' (got {fault!r})")
+        self.model = PlatformModel(profile)
+        self.period_us = int(round(1e6 / rate_hz))
+        self.pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        self.seq = 0
+        self.fault, self.fault_at_s = fault, fault_at_s
+        self.stopped = threading.Event()
+        self._last_slot: tuple[int, int] | None = None
+        self._sub = None
+        if clock_key is not None:
+            self._sub = session.declare_subscriber(clock_key, self._on_clock)
+
+    def _publish(self, t_rel: float, stamp_us: int, clock: int, moving: bool) -> None:
+        if self.fault is not None and t_rel >= self.fault_at_s:
+            if self.fault == "stop":
+                return
+            st = self.model.state(self.seq, stamp_us, clock, moving)
+            st = PlatformState(**{**st.__dict__, "pos_ned": np.array([math.nan, 0.0, 0.0])})
+        else:
+            st = self.model.state(self.seq, stamp_us, clock, moving)
+        self.pub.put(st.encode())
+        self.seq += 1
+
+    def _on_clock(self, sample: zenoh.Sample) -> None:
+        try:
+            now_us, engage_us = decode_clock(sample.payload.to_bytes())
+        except PlatformMessageError:
+            return
+        engaged = engage_us >= 0 and now_us >= engage_us
+        base = engage_us if engaged else 0
+        slot = (int(engaged), (now_us - base) // self.period_us)
+        if slot == self._last_slot:
+            return
+        self._last_slot = slot
+        stamp = base + slot[1] * self.period_us
+        if engaged:
+            self.model.advance_to((stamp - engage_us) * 1e-6)
+        t_rel = (stamp - engage_us) * 1e-6 if engaged else -1.0
+        self._publish(t_rel, stamp, CLOCK_SIM, engaged)
+
+    def run_realtime(self, duration_s: float = math.inf) -> None:
+        """Publish at rate_hz on the wall clock until `stop()` or `duration_s`."""
+        t0 = time.monotonic()
+        k = 0
+        while not self.stopped.is_set():
+            t_rel = k * self.period_us * 1e-6
+            if t_rel > duration_s:
+                break
+            self.model.advance_to(t_rel)
+            self._publish(t_rel, time.time_ns() // 1000, CLOCK_UNIX, True)
+            k += 1
+            delay = t0 + k * self.period_us * 1e-6 - time.monotonic()
+            if delay > 0:
+                self.stopped.wait(delay)
+
+    def stop(self) -> None:
+        self.stopped.set()

@@ -1,0 +1,145 @@
+"""The engagement in Rerun: a .rrd file by default, a spawned or remote viewer on request.
+
+Entities (3D in the common NED frame, view coordinates FRD = North, East, Down):
+`/world/A`, `/world/B`, `/world/U`, `/world/P` (one point per cycle), `/world/link` (A-B
+segment), `/world/trail/{U,A,B,P}` (paths, refreshed every second and at the end);
+time series under `/series/...`: S1, S_los (S2 or S3), S_xi, r, theta_deg, rho_deg,
+e_xi_deg, link_error_m, a_U, a_A, a_B (x, y), altitude; `/events` the state machine's
+transitions as text. Timelines: `t` (engagement time, vehicle clock) and `cycle`.
+
+Per-cycle rows are buffered and sent columnar (`send_columns`) once per `flush_every`
+cycles: one call per entity instead of one per entity per cycle, which keeps the 100 Hz
+loop's recording cost to microseconds. `save()` is called before anything is logged.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+SCALARS = (
+    "S1", "S_los", "S_xi", "r", "theta_deg", "rho_deg", "e_xi_deg", "link_error_m", "alt_m",
+)  # fmt: skip
+VECTORS = ("a_U", "a_A", "a_B")
+POINTS = ("A", "B", "U", "P")
+
+
+def blueprint() -> rrb.Blueprint:
+    """A top-down spatial view beside the time series and the event log."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="engagement (top-down, NED)"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/series", name="surfaces, errors, commands"),
+                rrb.TextLogView(origin="/events", name="state machine"),
+                row_shares=[3, 1],
+            ),
+            column_shares=[1, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+class Recorder:
+    """Buffers one row per guidance cycle and writes it to Rerun in columns."""
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        name: str = "tandem-lift",
+        spawn: bool = False,
+        connect: str | None = None,
+        flush_every: int = 100,
+    ) -> None:
+        self.rec = rr.RecordingStream(name)
+        self.path = Path(path) if path is not None else None
+        if self.path is not None:
+            self.rec.save(str(self.path), default_blueprint=blueprint())
+        if spawn:
+            self.rec.spawn(connect=True, default_blueprint=blueprint())
+        if connect:
+            self.rec.connect_grpc(connect, default_blueprint=blueprint())
+        self.rec.log("/world", rr.ViewCoordinates.FRD, static=True)
+        for key in VECTORS:
+            self.rec.log(f"/series/{key}", rr.SeriesLines(names=["x", "y"]), static=True)
+        colors = {"A": (230, 80, 60), "B": (60, 120, 230), "U": (240, 200, 40), "P": (40, 200, 90)}
+        self.colors = colors
+        self.flush_every = flush_every
+        self._rows: list[dict[str, np.ndarray | float]] = []
+        self._trail: dict[str, list[np.ndarray]] = {k: [] for k in POINTS}
+        self.cycles = 0
+
+    def event(self, t: float, text: str, level: str = "INFO") -> None:
+        """A state-machine transition or a safety reason, at engagement time t."""
+        self.rec.set_time("t", duration=float(t))
+        self.rec.log("/events", rr.TextLog(text, level=level))
+
+    def cycle(
+        self,
+        t: float,
+        points: dict[str, np.ndarray],
+        scalars: dict[str, float],
+        vectors: dict[str, np.ndarray],
+    ) -> None:
+        """One guidance cycle: positions (common NED), scalars, 2-vectors."""
+        row: dict[str, np.ndarray | float] = {"t": float(t), "cycle": self.cycles}
+        for k in POINTS:
+            row[f"p_{k}"] = np.asarray(points[k], dtype=float)
+            self._trail[k].append(row[f"p_{k}"])
+        for k in SCALARS:
+            row[k] = float(scalars.get(k, np.nan))
+        for k in VECTORS:
+            row[k] = np.asarray(vectors.get(k, (np.nan, np.nan)), dtype=float)
+        self._rows.append(row)
+        self.cycles += 1
+        if len(self._rows) >= self.flush_every:
+            self.flush()
+
+    def flush(self, final: bool = False) -> None:
+        """Send the buffered rows as columns; refresh the trails."""
+        if self._rows:
+            rows, self._rows = self._rows, []
+            idx = [
+                rr.TimeColumn("t", duration=np.array([r["t"] for r in rows])),
+                rr.TimeColumn("cycle", sequence=np.array([r["cycle"] for r in rows])),
+            ]
+            for k in POINTS:
+                pos = np.stack([r[f"p_{k}"] for r in rows])
+                self.rec.send_columns(
+                    f"/world/{k}", indexes=idx, columns=rr.Points3D.columns(positions=pos)
+                )
+            ab = np.stack([np.stack([r["p_A"], r["p_B"]]) for r in rows])
+            self.rec.send_columns(
+                "/world/link",
+                indexes=idx,
+                columns=rr.LineStrips3D.columns(strips=list(ab)),
+            )
+            for k in SCALARS:
+                vals = np.array([r[k] for r in rows])
+                self.rec.send_columns(
+                    f"/series/{k}", indexes=idx, columns=rr.Scalars.columns(scalars=vals)
+                )
+            for k in VECTORS:
+                vals = np.stack([r[k] for r in rows])
+                self.rec.send_columns(
+                    f"/series/{k}", indexes=idx, columns=rr.Scalars.columns(scalars=vals)
+                )
+        if self._trail["U"] and (final or self.cycles % (self.flush_every * 10) < self.flush_every):
+            for k in POINTS:
+                path = np.stack(self._trail[k])[:: max(1, len(self._trail[k]) // 2000)]
+                self.rec.log(
+                    f"/world/trail/{k}",
+                    rr.LineStrips3D([path], colors=[self.colors[k]], radii=[0.05]),
+                    static=True,
+                )
+        if final:
+            for k in POINTS:
+                self.rec.log(f"/world/{k}", rr.Points3D.from_fields(colors=[self.colors[k]], radii=[0.3]), static=True)
+
+    def close(self) -> None:
+        self.flush(final=True)
+        self.rec.flush()
+        self.rec.disconnect()

@@ -1,0 +1,128 @@
+"""References for autopilots that track position: the formation reference and the
+terminal tracking law (beyond the paper, which commands accelerations only).
+
+`FormationReference` integrates the equivalent agent U and the link (xi, omega) as the
+reference simulator does (double integrators, exact for the held input) and maps them to
+both UAVs with eqn:compvab / eqn:compamab, so the two references are always one rigid
+motion: |p_A_ref - p_B_ref| = L exactly. An autopilot's position controller tracking them
+(position + velocity + acceleration feed-forward) rejects drag and thrust bias, which an
+open-loop acceleration setpoint cannot (WIRE.md).
+
+`terminal_command` keeps U over a moving platform once the guidance has delivered it
+(r below the terminal radius, where the paper's laws are singular): PD tracking of the
+platform with its acceleration as feed-forward, the paper's link controller for xi, the
+same limits and allocation. All inputs in the paper frame, SI units, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from guidance.allocation import (
+    equivalent_agent,
+    uav_accelerations,
+    uav_positions,
+    uav_velocities,
+)
+from guidance.controller import Plan
+from guidance.engagement import wrap
+from guidance.limits import limit_rate, limit_speed
+
+
+class UavReference(NamedTuple):
+    """Reference of one UAV (paper frame 2-vectors)."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+
+
+@dataclass
+class FormationReference:
+    """The reference state of U and the link; `advance` integrates it for a held input."""
+
+    p_u: np.ndarray
+    v_u: np.ndarray
+    xi: float
+    omega: float
+    L: float
+    sigma: float
+
+    @classmethod
+    def from_uavs(
+        cls,
+        p_a: np.ndarray,
+        v_a: np.ndarray,
+        p_b: np.ndarray,
+        v_b: np.ndarray,
+        L: float,
+        sigma: float,
+    ) -> FormationReference:
+        """Anchor at the measured UAVs (the nominal L, not the measured one, is kept)."""
+        p_u, v_u, xi, omega, _ = equivalent_agent(p_a, v_a, p_b, v_b, sigma)
+        return cls(np.asarray(p_u, float), np.asarray(v_u, float), float(xi), float(omega), L,
+                   sigma)  # fmt: skip
+
+    def advance(self, a_u: np.ndarray, alpha: float, dt: float) -> None:
+        """Exact double-integrator step for the held (a_U, alpha)."""
+        a_u = np.asarray(a_u, dtype=float)
+        self.p_u = self.p_u + self.v_u * dt + 0.5 * a_u * dt * dt
+        self.v_u = self.v_u + a_u * dt
+        self.xi = float(self.xi + self.omega * dt + 0.5 * alpha * dt * dt)
+        self.omega = float(self.omega + alpha * dt)
+
+    def uavs(self, a_u: np.ndarray, alpha: float) -> tuple[UavReference, UavReference]:
+        """Both UAVs' references, with a_U and alpha as the acceleration feed-forward."""
+        p_a, p_b = uav_positions(self.p_u, self.xi, self.L, self.sigma)
+        v_a, v_b = uav_velocities(self.v_u, self.xi, self.omega, self.L, self.sigma)
+        a_a, a_b = uav_accelerations(
+            np.asarray(a_u, float), self.xi, self.omega, alpha, self.L, self.sigma
+        )
+        return UavReference(p_a, v_a, a_a), UavReference(p_b, v_b, a_b)
+
+    def tracking_error(self, p_a: np.ndarray, p_b: np.ndarray) -> float:
+        """The larger of the two UAVs' distances from their reference positions."""
+        ra, rb = uav_positions(self.p_u, self.xi, self.L, self.sigma)
+        return float(max(np.hypot(*(ra - p_a)), np.hypot(*(rb - p_b))))
+
+
+class TerminalCommand(NamedTuple):
+    a_u: np.ndarray  # applied (limited)
+    alpha: float
+    a_a: np.ndarray
+    a_b: np.ndarray
+    e_xi: float
+    S_xi: float
+
+
+def terminal_command(
+    plan: Plan,
+    p_u: np.ndarray,
+    v_u: np.ndarray,
+    xi: float,
+    omega: float,
+    p_p: np.ndarray,
+    v_p: np.ndarray,
+    a_p: np.ndarray,
+    kp: float = 1.0,
+    kd: float = 2.0,
+) -> TerminalCommand:
+    """Keep U on the platform: a_U = a_P + kp (p_P - p_U) + kd (v_P - v_U), limited."""
+    if not (kp > 0.0 and kd > 0.0):
+        raise ValueError(f"kp, kd: must be > 0 (got {kp}, {kd})")
+    env = plan.envelope
+    a = np.asarray(a_p, float) + kp * (np.asarray(p_p, float) - p_u) + kd * (v_p - v_u)
+    n = float(np.hypot(*a))
+    if n > env.a_u_max:
+        a = a * (env.a_u_max / n)
+    ax, ay, _, _, _ = limit_speed(v_u[0], v_u[1], a[0], a[1], env.v_u_max, plan.dt)
+    a_u = np.array([float(ax), float(ay)])
+    e_xi = float(wrap(xi - plan.xi_d))
+    alpha_cmd, s_xi = plan.laws.link_command(np.asarray(e_xi), np.asarray(omega))
+    alpha_l = float(np.clip(alpha_cmd, -env.alpha_max, env.alpha_max))
+    alpha, _, _ = limit_rate(np.asarray(omega), np.asarray(alpha_l), env.omega_max, plan.dt)
+    a_a, a_b = uav_accelerations(a_u, xi, omega, float(alpha), plan.L, plan.sigma)
+    return TerminalCommand(a_u, float(alpha), np.asarray(a_a), np.asarray(a_b), e_xi, float(s_xi))
