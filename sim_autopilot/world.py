@@ -188,7 +188,7 @@ class World:
         if z < self.ground_z:
             self.omega += alpha * dt
         ep = (-e[1], e[0])
-        w = self.omega
+        w = w0  # accelerations of the attachment points at the start of the step
         self.acc[0] = [
             ac[0] + self.r_A * (alpha * ep[0] - w * w * e[0]),
             ac[1] + self.r_A * (alpha * ep[1] - w * w * e[1]),

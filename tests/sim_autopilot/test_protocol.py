@@ -38,7 +38,7 @@ def airborne(**kw):
 
 
 def test_heartbeat_identity_and_ids(emu_factory):
-    emu, c = emu_factory(vehicles=two_vehicles())
+    _emu, c = emu_factory(vehicles=two_vehicles())
     for sysid in (1, 2):
         hb = c.heartbeat(sysid)
         assert hb.get_srcComponent() == 1
@@ -132,13 +132,13 @@ def test_set_mode_variants(emu_factory):
 
 
 def test_unknown_command_unsupported(emu_factory):
-    emu, c = emu_factory(vehicles=two_vehicles())
+    _emu, c = emu_factory(vehicles=two_vehicles())
     assert c.command(1, 31337).result == UNSUPPORTED
     assert c.command(2, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, NAN, NAN, NAN).result == UNSUPPORTED
 
 
 def test_request_message(emu_factory):
-    emu, c = emu_factory(vehicles=two_vehicles())
+    _emu, c = emu_factory(vehicles=two_vehicles())
     assert c.command(2, M.MAV_CMD_REQUEST_MESSAGE, 148).result == ACCEPTED
     av = c.wait("AUTOPILOT_VERSION", lambda m: m.get_srcSystem() == 2)
     assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -159,7 +159,7 @@ def _rate(c, kind, sysid, seconds):
 
 
 def test_set_message_interval_changes_rates(emu_factory):
-    emu, c = emu_factory(vehicles=two_vehicles())
+    _emu, c = emu_factory(vehicles=two_vehicles())
     assert 40 <= _rate(c, "LOCAL_POSITION_NED", 1, 1.0) <= 55  # default 50 Hz
     assert c.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 100_000).result == ACCEPTED
     assert 8 <= _rate(c, "LOCAL_POSITION_NED", 1, 1.0) <= 11
@@ -361,7 +361,7 @@ def test_param_protocol(emu_factory):
 
 
 def test_ping_and_timesync(emu_factory):
-    emu, c = emu_factory(vehicles=two_vehicles())
+    _emu, c = emu_factory(vehicles=two_vehicles())
     c.route(1)
     c.mav.ping_send(123456, 7, 0, 0)
     pong = c.wait("PING")
@@ -398,7 +398,7 @@ def test_origins_and_global_position_consistent(emu_factory):
         assert abs(n - lp.x) < 0.02 and abs(e - lp.y) < 0.02  # 1e-7 deg ~ 1 cm
         assert abs((origin.alt_m - gp.alt / 1000) - lp.z) < 0.002
         worlds.append(geo.project(geo.DEFAULT_ORIGIN, gp.lat * 1e-7, gp.lon * 1e-7))
-    # Vehicle 2's local frame is 111 m north and its origin 12 m higher, but both sit where they are.
+    # Vehicle 2's origin is 111 m north and 12 m higher; both vehicles sit where they are.
     assert abs(emu.truth(1).pos_local[0] - (10.0 - 111.19)) < 0.1
     assert abs(emu.truth(1).pos_local[2] - (-20.0 + 12.0)) < 0.01
     assert abs(worlds[1][1] - worlds[0][1] - 2.0) < 0.05 and abs(worlds[1][0] - worlds[0][0]) < 0.05
