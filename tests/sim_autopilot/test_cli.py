@@ -1,0 +1,58 @@
+"""`python -m sim_autopilot` / `tandem emulate` as a subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from sim_helpers import MavClient, free_ports
+
+from bridge.cli import build_parser
+
+
+def test_tandem_cli_registers_emulate():
+    args = build_parser().parse_args(["emulate", "--coupling", "rigid", "--lockstep"])
+    assert args.coupling == "rigid" and args.lockstep and callable(args.func)
+
+
+def test_subprocess_scenario_start_serves_and_reports():
+    client = MavClient()
+    try:
+        proc = subprocess.Popen(
+            [
+                sys.executable, "-m", "sim_autopilot",
+                "--scenario", "scenarios/paper-stationary.toml", "--case", "thetaL-90",
+                "--airborne", "--coupling", "rigid",
+                "--bind-ports", "0,0", f"--target-ports={client.port},{client.port}",
+                "--duration", "1.5",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        assert proc.stdout is not None
+        ready = json.loads(proc.stdout.readline().removeprefix("READY "))
+        assert ready["sysids"] == [1, 2] and len(ready["ports"]) == 2
+        lpn = client.wait("LOCAL_POSITION_NED", lambda m: m.get_srcSystem() == 2, timeout=3)
+        # B starts at U - (1 - sigma) L e: U = (50, -86.6), xi = 145 deg, L = 2.
+        assert abs(lpn.x - (50.0 + 0.8192)) < 0.5 and abs(lpn.y - (-86.6025 - 0.5736)) < 0.5
+        link = client.wait("NAMED_VALUE_FLOAT", lambda m: m.name == "LINK_N", timeout=3)
+        assert abs(link.value) < 1e-3  # holding the scenario's velocity: consistent commands
+        out, _ = proc.communicate(timeout=10)
+        done = json.loads(out.strip().splitlines()[-1].removeprefix("DONE "))
+        assert proc.returncode == 0 and done["errors"] == 0 and done["steps"] > 100
+    finally:
+        client.close()
+
+
+def test_subprocess_bad_option_names_it():
+    (port,) = free_ports(1)
+    res = subprocess.run(
+        [sys.executable, "-m", "sim_autopilot", "--coupling", "rigid", "--vehicles", "3",
+         "--bind-ports", f"{port},0,0", "--duration", "0.1"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )  # fmt: skip
+    assert res.returncode == 2
+    assert "coupling" in res.stderr and "exactly 2" in res.stderr
