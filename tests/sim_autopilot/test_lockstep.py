@@ -24,6 +24,7 @@ def lockstep_flight(emu_factory, n_steps, response="px4", coupling="rigid", seed
         ),
         coupling=coupling,
         lockstep=True,
+        lockstep_timeout_s=2.0,  # a loaded CI machine must not trigger the fallback
         airborne=True,
         seed=seed,
     )

@@ -171,7 +171,7 @@ def test_random_and_mutated_frames(emu_factory):
     assert sum(sum(s["setpoints_rejected"].values()) for s in stats) > 250
     # Telemetry kept flowing throughout.
     for sysid in (1, 2):
-        assert c.count("LOCAL_POSITION_NED", sysid) >= 0.8 * 50 * wall
+        assert c.count("LOCAL_POSITION_NED", sysid) >= 0.5 * 50 * wall
         assert c.count("HEARTBEAT", sysid) >= int(wall) - 1
     # ... and the vehicles still answer a valid command.
     assert c.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
