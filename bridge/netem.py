@@ -24,15 +24,20 @@ delay (fixed + uniform jitter; FIFO per direction unless `in_order=False`), dupl
 (the copy leaves with the original), reordering (the segment is held back and leaves right
 after the next segment of that direction, or after `reorder_hold_ms`).
 
-Determinism: the fate of the k-th segment of a direction (lost, corrupted and where,
-duplicated, held, its delay) is drawn from an RNG keyed by (seed, direction, k), so it
-depends on the seed, the rules and the order of segments in that direction, never on
-timing or on the other direction. A lockstep run whose traffic order is fixed therefore
-gets the same faults. What depends on real time: the wall-clock departure instants
-(thread scheduling adds ~0.1-1 ms), whether a held (reordered) segment leaves after the
-next one or by its timeout, blackout windows on the default (wall) clock, and anything the
-endpoints do on wall-clock timeouts (the emulator's lockstep timeout, retries). Pass
-`blackout_clock` (e.g. the emulator's sim time) to make blackouts follow sim time.
+Determinism: the fate of the k-th segment of message type M in a direction (lost,
+corrupted and where, duplicated, held, its delay) is drawn from an RNG keyed by (seed,
+direction, M, k), so it depends on the seed, the rules and how many segments of that type
+came before in that direction, never on timing, on other message types or on the other
+direction (two exceptions: a Gilbert-Elliott chain is the channel's, shared by every type
+its rule handles, so a burst hits consecutive frames whatever their type; and a segment is
+held for reordering only when no other segment of its direction is held). A lockstep run
+whose traffic is fixed therefore gets the same faults. What depends on real time: the
+wall-clock departure instants (thread scheduling adds ~0.1-1 ms), whether a held
+(reordered) segment leaves after the next one or by its timeout, blackout windows on the
+default (wall) clock, and anything the endpoints do on wall-clock timeouts (the emulator's
+lockstep timeout and its repeated LOCAL_POSITION_NED, client retries): extra or missing
+traffic shifts the fates of later segments of that type. Pass `blackout_clock` (e.g. the
+emulator's sim time) to make blackouts follow sim time.
 """
 
 from __future__ import annotations
@@ -322,7 +327,7 @@ class Decision:
     """What happened to one segment (kept when the model records)."""
 
     direction: str
-    index: int
+    index: int  # k: this segment's rank among segments of its type in its direction
     msgid: int | None
     action: str  # "pass", "lost_bernoulli", "lost_burst", "blackout", "held"
     delay_s: float
@@ -341,7 +346,7 @@ class LinkModel:
         }
         self.by_msg: dict[str, dict[str, dict[str, int]]] = {d: {} for d in DIRECTIONS}
         self.trace: deque[Decision] | None = deque(maxlen=1_000_000) if record else None
-        self._index = dict.fromkeys(DIRECTIONS, 0)
+        self._index: dict[tuple[str, int | None], int] = {}
         self._ge_bad: dict[tuple[str, int | None], bool] = {}
         self._last_due = dict.fromkeys(DIRECTIONS, -math.inf)
         self._held: dict[str, tuple[float, list[Emission]] | None] = dict.fromkeys(DIRECTIONS)
@@ -376,14 +381,15 @@ class LinkModel:
         self, direction: str, mid: int | None, seg: bytes, now: float, tb: float
     ) -> list[Emission]:
         c = self.counters[direction]
-        k = self._index[direction]
-        self._index[direction] = k + 1
+        stream = (direction, mid)
+        k = self._index.get(stream, 0)
+        self._index[stream] = k + 1
         c["frames_in"] += 1
         if mid is None:
             c["unparsed_in"] += 1
         m = self.by_msg[direction].setdefault(msg_name(mid), {"in": 0, "dropped": 0})
         m["in"] += 1
-        rng = random.Random((self.config.seed << 41) | (DIRECTIONS.index(direction) << 40) | k)
+        rng = random.Random(_key(self.config.seed, direction, mid, k))
         u_loss, u_ge_loss, u_ge_move, u_corrupt, u_jitter, u_dup, u_reorder = (
             rng.random() for _ in range(7)
         )
@@ -464,6 +470,14 @@ class LinkModel:
                 dup: bool) -> None:  # fmt: skip
         if self.trace is not None:
             self.trace.append(Decision(d, k, mid, action, delay, cor, dup))
+
+
+def _key(seed: int, direction: str, mid: int | None, k: int) -> int:
+    """The RNG key of the k-th segment of type mid (None: unparsed bytes) in a direction."""
+    stream = (seed * 2 + DIRECTIONS.index(direction)) * (2**24 + 1) + (
+        2**24 if mid is None else mid
+    )
+    return (stream << 40) | k
 
 
 def _flip_bits(seg: bytes, n: int, rng: random.Random) -> bytes:

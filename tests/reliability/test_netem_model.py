@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
@@ -223,23 +224,54 @@ def test_multi_frame_datagram_is_split_and_ruled_per_frame() -> None:
     assert (c["datagrams_in"], c["frames_in"], c["unparsed_in"]) == (1, 4, 2)
 
 
-def test_seeded_reproducibility_and_direction_independence() -> None:
-    imp = Impairments(loss=0.1, burst=GilbertElliott(0.05, 0.3), jitter_ms=20, duplicate=0.05,
-                      reorder=0.05, corrupt=0.05)  # fmt: skip
+def test_seeded_reproducibility_and_stream_independence() -> None:
+    # no burst here: a Gilbert-Elliott chain is the channel's, shared by every type its rule
+    # handles (test_burst_chain_is_shared_by_the_types_of_a_rule)
+    imp = Impairments(loss=0.1, jitter_ms=20, duplicate=0.05, reorder=0.05, corrupt=0.05)
+    hb = heartbeat_frame(MAV, 0)
 
-    def run(seed: int, down_traffic: bool) -> list:
+    def run(seed: int, other_traffic: bool) -> list:
         m = LinkModel(NetemConfig.symmetric(imp, seed=seed), record=True)
-        outs = []
         for i in range(3000):
-            outs.append(m.datagram(UP, SP[i % 256], i * 0.002, 0.0))
-            if down_traffic and i % 3 == 0:
+            m.datagram(UP, SP[i % 256], i * 0.002, 0.0)
+            if other_traffic and i % 3 == 0:
                 m.datagram(DOWN, SP[i % 256], i * 0.002, 0.0)
-        return [d for d in m.trace if d.direction == UP], outs
+                m.datagram(UP, hb, i * 0.002, 0.0)
+        # a segment is held only when none is held in its direction (shared by all types)
+        return [
+            replace(d, action="pass" if d.action == "held" else d.action)
+            for d in m.trace
+            if d.direction == UP and d.msgid == SETPOINT
+        ]
 
     a, b = run(42, False), run(42, True)
-    assert a == b  # same seed: same fates, whatever the other direction carries
-    c = run(43, False)
-    assert c[0] != a[0]
+    assert len(a) == 3000
+    # same seed: the same fates, whatever the other direction and other types carry
+    assert a == b
+    assert run(43, False) != a
+
+
+def test_seeded_reproducibility_with_bursts() -> None:
+    imp = Impairments(loss=0.05, burst=GilbertElliott(0.05, 0.3), jitter_ms=20, corrupt=0.05)
+    hb = heartbeat_frame(MAV, 0)
+
+    def run(seed: int) -> list:
+        m = LinkModel(NetemConfig.symmetric(imp, seed=seed), record=True)
+        for i in range(2000):
+            m.datagram(UP, SP[i % 256] if i % 4 else hb, i * 0.002, 0.0)
+        return list(m.trace)
+
+    assert run(7) == run(7)
+    assert run(7) != run(8)
+
+
+def test_burst_chain_is_shared_by_the_types_of_a_rule() -> None:
+    # in Bad with r = 0 ... almost: once Bad, the next frames of any type are lost together
+    m = LinkModel(NetemConfig(up=DirectionRules(Impairments(burst=GilbertElliott(1.0, 1e-9)))))
+    hb = heartbeat_frame(MAV, 0)
+    assert m.datagram(UP, SP[0], 0.0, 0.0)  # Good at the first frame, then Bad
+    assert not m.datagram(UP, hb, 0.0, 0.0)
+    assert not m.datagram(UP, SP[1], 0.0, 0.0)
 
 
 def test_counters_balance() -> None:
