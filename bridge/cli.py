@@ -16,6 +16,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_montecarlo",
     "bridge.cmd_fly",
     "bridge.cmd_platform",
+    "bridge.cmd_demo",
     "bridge.cmd_netem",
 )
 

@@ -51,6 +51,8 @@ from guidance.reference import FormationReference, terminal_command
 from guidance.scenarios import Case
 
 G = 9.80665
+ANGLE_TOL_DEG = 1.0  # SPEC 5: landing-angle and link errors under 1 deg
+TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
 TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
 FLYING = ("ARM", "TAKEOFF", "GUIDANCE", "TERMINAL")
 OBL_ACTIONS = {
@@ -91,7 +93,10 @@ class MissionConfig:
     r_terminal_m: float | None = None  # default: the scenario's landing radius
     los_terminal_deg: float = 0.5
     connect_timeout_s: float = 10.0
-    reanchor_m: float = 1.0
+    reanchor_m: float = 3.0
+    # track mode: the guidance closes its loop on the formation reference ("reference":
+    # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
+    track_feedback: str = "reference"
     set_failsafe_hold: bool = False
     check_params: bool = True
     t_max_s: float | None = None
@@ -99,6 +104,10 @@ class MissionConfig:
     def __post_init__(self) -> None:
         if self.setpoint_mode not in sp.MODES:
             raise ValueError(f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})")
+        if self.track_feedback not in ("reference", "measured"):
+            raise ValueError(
+                f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
+            )
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (
@@ -606,19 +615,25 @@ class Mission:
         p_u = (1.0 - case.link.sigma) * xa + case.link.sigma * xb
         v_u = (1.0 - case.link.sigma) * xva + case.link.sigma * xvb
         t = self.now_s() - self.t_engage_s
+        meas = (xa, xva, xb, xvb, p_u, v_u)
+        if cfg.setpoint_mode == "track" and cfg.track_feedback == "reference":
+            ref = self._reference(xa, xva, xb, xvb)
+            ra, rb = ref.uavs(np.zeros(2), 0.0)
+            xa, xva, xb, xvb = ra.pos, ra.vel, rb.pos, rb.vel
+            p_u, v_u = ref.p_u.copy(), ref.v_u.copy()
         if self.state == "GUIDANCE":
             r, theta, r_dot, theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
             rho = float(wrap(theta - case.theta_d))
             v_rel = float(np.hypot(*(xvp - v_u)))
             if r < cfg.r_terminal:
-                self._deliver(t, r, r_dot, rho, v_rel, p_u, v_u, xvp)
+                self._deliver(t, meas, xp, xvp, {"r": r, "rho": rho, "v_rel": v_rel, "v_u": v_u})
             else:
                 cmd = self.guidance.step(xa, xva, xb, xvb, xp, xvp)
                 d = cmd.decision
                 a_u = np.array([float(d.a_ux), float(d.a_uy)])
                 alpha = float(d.alpha)
-                self._record_guidance(t, xa, xva, xb, xvb, xp, xvp, p_u, v_u, d)
-                self._command(xa, xva, xb, xvb, a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
+                self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
+                self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
                 self._record_rerun(t, pa, pb, pp, p_u, d.S1, d.S_los, d.S_xi, r, theta, d.rho,
                                    d.e_xi, a_u, cmd.a_a, cmd.a_b)  # fmt: skip
                 return
@@ -633,7 +648,7 @@ class Mission:
         deck = float(pp[2])
         self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * cfg.dt)
         v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
-        self._command(xa, xva, xb, xvb, tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
+        self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
         r = float(np.hypot(*(xp - p_u)))
         theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
         self._record_rerun(t, pa, pb, pp, p_u, math.nan, math.nan, tc.S_xi, r, theta,
@@ -649,41 +664,65 @@ class Mission:
                 touchdown_link_error_deg=math.degrees(tc.e_xi),
                 touchdown_link_length_m=length,
             )
+            ok = r < TOUCHDOWN_TOL_M
+            self.gate.setdefault("checks", {})["touchdown_range"] = ok
+            self.gate["delivered"] = bool(self.gate.get("delivered")) and ok
             self._goto("LAND", f"on the deck (range {r:.3f} m, height {height:.2f} m): disarming")
             self._land_started = self.now_s()
 
     def _deliver(
         self,
         t: float,
-        r: float,
-        r_dot: float,
-        rho: float,
-        v_rel: float,
-        p_u: np.ndarray,
-        v_u: np.ndarray,
-        v_p: np.ndarray,
+        meas: tuple[np.ndarray, ...],
+        xp: np.ndarray,
+        xvp: np.ndarray,
+        guid: dict[str, float],
     ) -> None:
+        """The terminal gate: judge the delivery (measured states; LOS from the guidance)."""
         case, cfg = self.case, self.cfg
-        psi_u = math.atan2(v_u[1], v_u[0])
-        if case.kind == "stationary":
-            angle_err = math.degrees(float(wrap(psi_u - case.theta_d)))
-        else:
-            angle_err = math.degrees(float(wrap(psi_u - math.atan2(v_p[1], v_p[0]))))
-        los_ok = case.kind != "stationary" or abs(math.degrees(rho)) < cfg.los_terminal_deg
-        soft = v_rel < case.sim.soft_speed
+        xa, xva, xb, xvb, p_u, v_u = meas
+        r, theta, r_dot, _ = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
+        v_rel = float(np.hypot(*(xvp - v_u)))
+        ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(xvp[1], xvp[0])
+        # landing angle of the guided formation (in track/reference mode the reference the
+        # vehicles track; at ~0.1 m/s a measured heading is the autopilot's tracking noise)
+        g_vu = guid["v_u"]
+        angle_err = math.degrees(float(wrap(math.atan2(g_vu[1], g_vu[0]) - ref_dir)))
+        heading_err = math.degrees(float(wrap(math.atan2(v_u[1], v_u[0]) - ref_dir)))
+        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
+        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
+        los_err = math.degrees(guid["rho"]) if case.kind == "stationary" else None
+        checks = {
+            "soft": v_rel < case.sim.soft_speed,
+            "landing_angle": abs(angle_err) < ANGLE_TOL_DEG,
+            "link": abs(link_err) < ANGLE_TOL_DEG,
+            "los": los_err is None or abs(los_err) < cfg.los_terminal_deg,
+        }
         self.gate = {
             "t_s": t,
             "r_m": r,
             "v_rel_mps": v_rel,
             "touchdown_speed_mps": -r_dot,
-            "los_error_deg": math.degrees(rho) if case.kind == "stationary" else None,
+            "los_error_deg": los_err,
+            "los_error_measured_deg": math.degrees(float(wrap(theta - case.theta_d)))
+            if case.kind == "stationary"
+            else None,
             "landing_angle_error_deg": angle_err,
-            "delivered": bool(soft and los_ok),
+            "heading_error_measured_deg": heading_err,
+            "tracking_error_m": self.reference.tracking_error(xa, xb)
+            if self.reference is not None
+            else None,
+            "link_error_deg": link_err,
+            "guidance_r_m": guid["r"],
+            "checks": checks,
+            "delivered": all(checks.values()),
         }
+        bad = [k for k, ok in checks.items() if not ok]
         self._goto(
             "TERMINAL",
             f"delivered at t = {t:.2f} s: r = {r:.4f} m, v_rel = {v_rel:.3f} m/s, "
-            f"angle error {angle_err:.2f} deg" + ("" if soft and los_ok else " (OUTSIDE tolerance)"),
+            f"angle error {angle_err:.2f} deg, link error {link_err:.2f} deg"
+            + (f" (OUTSIDE tolerance: {', '.join(bad)})" if bad else ""),
         )
         if cfg.end == "hold":
             raise _EndHold("delivered; holding as asked")
@@ -709,19 +748,28 @@ class Mission:
                 sp.accel_with_altitude(f, self.b.origin, a_b, down),
             )
             return
-        ref = self.reference
-        if ref is None or ref.tracking_error(xa, xb) > self.cfg.reanchor_m:
-            if ref is not None:
-                self._event(f"track reference re-anchored (error {ref.tracking_error(xa, xb):.2f} m)", "WARN")
-            ref = self.reference = FormationReference.from_uavs(
-                xa, xva, xb, xvb, case.link.L, case.link.sigma
-            )
+        ref = self._reference(xa, xva, xb, xvb)
         ref.advance(a_u, alpha, self.cfg.dt)
         ra, rb = ref.uavs(a_u, alpha)
         self._send_pair(
             sp.track(f, self.a.origin, ra.pos, ra.vel, ra.acc, down, v_down),
             sp.track(f, self.b.origin, rb.pos, rb.vel, rb.acc, down, v_down),
         )
+
+    def _reference(
+        self, xa: np.ndarray, xva: np.ndarray, xb: np.ndarray, xvb: np.ndarray
+    ) -> FormationReference:
+        """The formation reference, anchored (again) at the measured UAVs when off."""
+        ref, case = self.reference, self.case
+        if ref is not None and ref.tracking_error(xa, xb) <= self.cfg.reanchor_m:
+            return ref
+        if ref is not None:
+            err = ref.tracking_error(xa, xb)
+            self.terminal_info["reanchors"] = self.terminal_info.get("reanchors", 0) + 1
+            self._event(f"track reference re-anchored (tracking error {err:.2f} m)", "WARN")
+        self.reference = FormationReference.from_uavs(xa, xva, xb, xvb, case.link.L,
+                                                      case.link.sigma)  # fmt: skip
+        return self.reference
 
     def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
         if all(not link.armed for link in self.links):
@@ -843,7 +891,9 @@ class Mission:
                     "touchdown_speed_mps": self.gate["touchdown_speed_mps"],
                     "landing_angle_error_deg": self.gate["landing_angle_error_deg"],
                     "los_error_deg": self.gate["los_error_deg"],
+                    "link_error_deg": self.gate["link_error_deg"],
                     "t_land_s": self.gate["t_s"],
+                    "gate": self.gate,
                     "soft": self.gate["v_rel_mps"] < self.case.sim.soft_speed,
                 }
             )

@@ -126,3 +126,49 @@ def summarize(
             "e_xi_max_deg": math.degrees(tail_max("e_xi")),
         },
     }
+
+
+def flight_discrepancy(case: Case, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """z1 (range), z2 (LOS-angle error), z3 (link error) of a flight against the reference
+    simulation of the same case started from the flight's state at engagement.
+
+    Sample k of both is engagement time k dt; compared over their common length.
+    """
+    from dataclasses import replace
+
+    from guidance.scenarios import Initial
+    from guidance.sim import simulate
+
+    s = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+    if s.get("t") is None or s["t"].size == 0:
+        raise ValueError("series: empty, nothing to compare")
+    ini = Initial(
+        p_u=np.array([s["x_u"][0], s["y_u"][0]]),
+        v_u=np.array([s["vx_u"][0], s["vy_u"][0]]),
+        xi=float(s["xi"][0]),
+        omega=float(s["omega"][0]),
+        p_p=np.array([s["x_p"][0], s["y_p"][0]]),
+        v_p=np.array([s["vx_p"][0], s["vy_p"][0]]),
+    )
+    ref = simulate(replace(case, initial=ini)).series
+    n = min(s["t"].size, ref["t"].size - 1)
+    if case.kind == "stationary":
+        los_f, los_s = s["rho"][:n], ref["rho"][:n]
+    else:
+        los_f, los_s = s["theta"][:n], ref["theta"][:n]
+    z1 = s["r"][:n] - ref["r"][:n]
+    z2 = np.degrees(wrap(los_f - los_s))
+    z3 = np.degrees(wrap(s["e_xi"][:n] - ref["e_xi"][:n]))
+    return {
+        "t": s["t"][:n],
+        "z1_m": z1,
+        "z2_deg": z2,
+        "z3_deg": z3,
+        "max_abs": {
+            "z1_m": float(np.max(np.abs(z1))),
+            "z2_deg": float(np.max(np.abs(z2))),
+            "z3_deg": float(np.max(np.abs(z3))),
+        },
+        "samples": int(n),
+        "t_land_sim_s": float(ref["t"][-1]),
+    }

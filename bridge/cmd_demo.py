@@ -1,0 +1,102 @@
+"""`tandem demo` (what `make demo` runs): emulator + simulated platform + the bridge.
+
+For each flight: the emulator (2 vehicles, rigid payload, the `px4` vehicle response,
+lockstep) on free loopback ports, `tandem platform` on the mission clock, and the bridge
+in this process flying the whole mission from the ground (take-off, guidance, descent onto
+the platform, disarm). Flies the paper's stationary case theta_L = -90 deg, then with
+--moving the maneuvering case M1. Prints the landing report and the .rrd path of each;
+exits 1 unless every payload was delivered. Stops everything it started, also on Ctrl-C.
+
+The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
+are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
+0.2 /s); with stock PX4 limits the preflight refuses the mission, naming the parameter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from bridge.cmd_fly import add_mission_arguments, fly, load_case, mission_config, report
+from bridge.links import AutopilotLink
+from bridge.outputs import OutputExistsError, run_dir
+from bridge.procs import free_port, start_emulator, start_platform
+from bridge.service import Outcome
+
+STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
+MOVING = ("scenarios/paper-maneuvering.toml", "M1")
+VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "SIM_KDV=0.2")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="emulator + platform + bridge: fly the paper's missions")
+    p.add_argument("--moving", action="store_true", help="also fly the maneuvering case M1")
+    p.add_argument("--response", default="px4", choices=("ideal", "lag", "px4"))
+    p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
+    p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
+    p.add_argument("--vehicle-param", action="append", default=None, metavar="NAME=VALUE",
+                   help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})")
+    add_mission_arguments(p)
+    p.set_defaults(func=run, altitude=5.0)
+
+
+def fly_emulated(
+    args: argparse.Namespace,
+    scenario: str,
+    case_name: str,
+    out: Path,
+    airborne: bool = False,
+    engage_airborne: bool = False,
+    emulator_extra: tuple[str, ...] = (),
+) -> Outcome:
+    """One flight against a fresh emulator and platform publisher; both stopped after."""
+    case = load_case(scenario, case_name, args.law)
+    lockstep = not getattr(args, "realtime", False)
+    cfg = mission_config(args, case, lockstep=lockstep, engage_airborne=engage_airborne)
+    pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
+    # bind our sockets first: the emulator's first heartbeat must find them
+    links = (AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"), AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"))
+    params = args.vehicle_param if args.vehicle_param is not None else VEHICLE_PARAMS
+    helpers = []
+    try:
+        helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
+        helpers.append(
+            start_emulator(scenario, case_name, (pa, pb), args.response, args.coupling,
+                           lockstep=lockstep, airborne=airborne, altitude_m=args.altitude,
+                           params=params, extra=emulator_extra)  # fmt: skip
+        )
+        return fly(cfg, "", "", out, listen=[f"tcp/127.0.0.1:{zp}"], links=links,
+                   rrd=not args.no_rrd, spawn=args.spawn, viewer=args.connect)  # fmt: skip
+    finally:
+        for h in reversed(helpers):
+            h.stop()
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        root = run_dir(args.out, args.force)
+    except OutputExistsError as exc:
+        print(f"tandem demo: {exc}", file=sys.stderr)
+        return 2
+    flights = [STATIONARY] + ([MOVING] if args.moving else [])
+    ok = True
+    t0 = time.monotonic()
+    for scenario, case_name in flights:
+        out = root / case_name
+        out.mkdir(parents=True, exist_ok=True)
+        print(f"\n### {case_name}: {args.response} vehicles, {args.coupling} payload, "
+              f"{'real time' if args.realtime else 'lockstep'}, {args.setpoint_mode} setpoints")  # fmt: skip
+        try:
+            outcome = fly_emulated(args, scenario, case_name, out)
+        except (RuntimeError, ValueError) as exc:
+            print(f"tandem demo: {case_name}: {exc}", file=sys.stderr)
+            return 2
+        print(report(outcome, out))
+        ok = ok and outcome.delivered
+        if outcome.reason.startswith("SIGINT") or outcome.reason.startswith("SIGTERM"):
+            break
+    print(f"\n{'ALL DELIVERED' if ok else 'NOT ALL DELIVERED'} in {time.monotonic() - t0:.1f} s; "
+          f"runs in {root}")  # fmt: skip
+    return 0 if ok else 1
