@@ -15,8 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/tandem sim scenarios/paper-stationary.toml
-	$(BIN)/tandem sim scenarios/paper-maneuvering.toml
+	$(BIN)/tandem demo --moving
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
