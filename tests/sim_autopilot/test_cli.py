@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 from sim_helpers import MavClient, free_ports
 
 from bridge.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_tandem_cli_registers_emulate():
@@ -22,13 +25,15 @@ def test_subprocess_scenario_start_serves_and_reports():
         proc = subprocess.Popen(
             [
                 sys.executable, "-m", "sim_autopilot",
-                "--scenario", "scenarios/paper-stationary.toml", "--case", "thetaL-90",
+                "--scenario", str(ROOT / "scenarios" / "paper-stationary.toml"),
+                "--case", "thetaL-90",
                 "--airborne", "--coupling", "rigid",
                 "--bind-ports", "0,0", f"--target-ports={client.port},{client.port}",
                 "--duration", "1.5",
             ],
             stdout=subprocess.PIPE,
             text=True,
+            cwd=ROOT,
         )  # fmt: skip
         assert proc.stdout is not None
         ready = json.loads(proc.stdout.readline().removeprefix("READY "))

@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim_autopilot import EmulatorConfig, VehicleConfig
 from sim_autopilot.scenario import config_from_case, load_case
 
+STATIONARY = Path(__file__).resolve().parents[2] / "scenarios" / "paper-stationary.toml"
 ACCEL_Z_POS = 2363  # z position + horizontal acceleration (WIRE.md)
 
 
@@ -28,7 +30,7 @@ def lockstep_flight(emu_factory, n_steps, response="px4", coupling="rigid", seed
         airborne=True,
         seed=seed,
     )
-    cfg = config_from_case(load_case("scenarios/paper-stationary.toml", "thetaL-90"), base)
+    cfg = config_from_case(load_case(STATIONARY, "thetaL-90"), base)
     emu, c = emu_factory(cfg)
     stream: list[tuple] = []
     t_expected = 0
