@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import math
 import socket
+import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -71,3 +74,86 @@ def recv_until_quiet(
 def binomial_bound(n: int, p: float, z: float = 4.5) -> float:
     """Half-width of a z-sigma normal interval of a binomial count."""
     return z * math.sqrt(n * p * (1 - p)) + 1.0
+
+
+class Client:
+    """A ground-side pymavlink peer on its own loopback socket; records what it receives."""
+
+    def __init__(self, dest: tuple[str, int], sysid: int = 245, compid: int = 190) -> None:
+        self.sock = udp_socket()
+        self.port = self.sock.getsockname()[1]
+        self.dest = dest
+        self.mav = mavlink.MAVLink(self, srcSystem=sysid, srcComponent=compid)
+        self.got: list[tuple[float, object]] = []
+        self.cond = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._rx, daemon=True)
+        self._thread.start()
+
+    def write(self, buf: bytes) -> None:  # pymavlink writes packed frames here
+        self.sock.sendto(buf, self.dest)
+
+    def _rx(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except (TimeoutError, OSError):
+                continue
+            now = time.monotonic()
+            with self.cond:
+                self.got.extend((now, m) for m in parse_valid(data))
+                self.cond.notify_all()
+
+    def wait(self, pred: Callable[[Any], bool], timeout: float = 3.0, start: int = 0) -> Any:
+        """The first received message (from index `start`) with pred true; None on timeout."""
+        end = time.monotonic() + timeout
+        seen = start
+        with self.cond:
+            while True:
+                for _, m in self.got[seen:]:
+                    if pred(m):
+                        return m
+                seen = len(self.got)
+                left = end - time.monotonic()
+                if left <= 0:
+                    return None
+                self.cond.wait(left)
+
+    def types(self) -> list[str]:
+        with self.cond:
+            return [m.get_type() for _, m in self.got]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1)
+        self.sock.close()
+
+
+class Collector:
+    """Receives on a socket in a thread, stamping each datagram on arrival."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        self.got: list[tuple[float, bytes]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._rx, daemon=True)
+        self._thread.start()
+
+    def _rx(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except (TimeoutError, OSError):
+                continue
+            self.got.append((time.monotonic(), data))
+
+    def stop(self, quiet_s: float = 0.3) -> list[tuple[float, bytes]]:
+        """Wait until nothing arrived for quiet_s (at most 10 s), then stop."""
+        end = time.monotonic() + 10.0
+        n = -1
+        while time.monotonic() < end and n != len(self.got):
+            n = len(self.got)
+            time.sleep(quiet_s)
+        self._stop.set()
+        self._thread.join(timeout=1)
+        return list(self.got)
