@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_fly",
     "bridge.cmd_platform",
     "bridge.cmd_demo",
+    "bridge.cmd_pil",
     "bridge.cmd_netem",
 )
 

@@ -58,7 +58,10 @@ def fly_emulated(
     pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
     # bind our sockets first: the emulator's first heartbeat must find them
     links = (AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"), AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"))
-    params = args.vehicle_param if args.vehicle_param is not None else VEHICLE_PARAMS
+    if args.vehicle_param is not None:
+        params: tuple[str, ...] = tuple(args.vehicle_param)
+    else:  # the drag figure belongs to the px4 response only
+        params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:1]
     helpers = []
     try:
         helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))

@@ -10,7 +10,8 @@ writes it with one line. The version byte lets a reader refuse what it cannot pa
          0    4 magic b"TLPS"
          4    1 version (1)
          5    1 clock: 0 = UNIX time, 1 = simulation time (a lockstep run)
-         6    2 flags (bit 0: the platform is stationary), uint16
+         6    2 flags, uint16: bit 0 the platform is stationary; bit 1 its motion runs
+                (always in real time; in lockstep once the engagement has started)
          8    4 seq, uint32, +1 per message
         12    8 stamp_us, int64: time of validity of the state, on `clock`
         20   24 origin: lat_deg, lon_deg (float64), alt_m AMSL (float64) of the NED frame
@@ -47,6 +48,7 @@ MAGIC = b"TLPS"
 VERSION = 1
 CLOCK_UNIX, CLOCK_SIM = 0, 1
 FLAG_STATIONARY = 1
+FLAG_RUNNING = 2
 PLATFORM_FORMAT = "<4sBBHIq3d3d3d3ddf2x"
 PLATFORM_SIZE = struct.calcsize(PLATFORM_FORMAT)
 DEFAULT_KEY = "tandem/platform/state"
@@ -71,12 +73,14 @@ class PlatformState:
     a_max: float
     heading_deg: float = 0.0
     stationary: bool = False
+    running: bool = True
 
     def encode(self) -> bytes:
         o = self.origin
         return struct.pack(
             PLATFORM_FORMAT, MAGIC, VERSION, self.clock,
-            FLAG_STATIONARY if self.stationary else 0, self.seq & 0xFFFFFFFF, int(self.stamp_us),
+            (FLAG_STATIONARY if self.stationary else 0) | (FLAG_RUNNING if self.running else 0),
+            self.seq & 0xFFFFFFFF, int(self.stamp_us),
             o.lat_deg, o.lon_deg, o.alt_m, *map(float, self.pos_ned), *map(float, self.vel_ned),
             *map(float, self.acc_ned), float(self.a_max), float(self.heading_deg),
         )  # fmt: skip
@@ -109,6 +113,7 @@ def decode(data: bytes) -> PlatformState:
         a_max=f[18],
         heading_deg=f[19],
         stationary=bool(f[3] & FLAG_STATIONARY),
+        running=bool(f[3] & FLAG_RUNNING),
     )
 
 
@@ -172,11 +177,17 @@ class PlatformFeed:
         with self._lock:
             return self._latest
 
-    def wait_for(self, min_stamp_us: int, timeout: float) -> PlatformState | None:
-        """Wait (wall time) until a message valid at or after `min_stamp_us` is here."""
+    def wait_for(
+        self, min_stamp_us: int, timeout: float, running: bool = False
+    ) -> PlatformState | None:
+        """Wait (wall time) for a message valid at or after `min_stamp_us` (and running)."""
         deadline = time.monotonic() + timeout
         with self._lock:
-            while self._latest is None or self._latest.stamp_us < min_stamp_us:
+            while (
+                self._latest is None
+                or self._latest.stamp_us < min_stamp_us
+                or (running and not self._latest.running)
+            ):
                 left = deadline - time.monotonic()
                 if left <= 0.0:
                     break

@@ -197,6 +197,7 @@ class PlatformModel:
             a_max=prof.a_max,
             heading_deg=math.degrees(math.atan2(self.v[1], self.v[0])),
             stationary=prof.stationary,
+            running=moving,
         )
 
 

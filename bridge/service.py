@@ -524,7 +524,7 @@ class Mission:
                 link.send_heartbeat(t_cycle_wall)
             if self.clock_pub is not None:
                 self.clock_pub.publish(self.platform_now_us(), self._engage_us())
-                self.feed.wait_for(self._platform_min_stamp(), 0.05)
+                self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
             self._check_signal()
             self._check_links()
             pa, va, pb, vb = self._positions()
@@ -796,6 +796,10 @@ class Mission:
             "y_b": xb[1], "vx_b": xvb[0], "vy_b": xvb[1], "x_p": xp[0], "y_p": xp[1],
             "vx_p": xvp[0], "vy_p": xvp[1], "link_m": float(np.hypot(*(xa - xb))),
         }  # fmt: skip
+        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
+        dv = xva - xvb
+        row["xi"] = xi
+        row["omega"] = (math.cos(xi) * dv[1] - math.sin(xi) * dv[0]) / max(row["link_m"], 1e-9)
         for k in ("r", "theta", "r_dot", "theta_dot", "rho", "S1", "S_los", "S_xi", "e_xi",
                   "a_ux", "a_uy", "a_ux_cmd", "a_uy_cmd", "alpha", "lim_radial",
                   "lim_tangential", "lim_speed", "lim_alpha", "lim_omega"):  # fmt: skip
