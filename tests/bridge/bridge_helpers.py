@@ -1,0 +1,128 @@
+"""Helpers for the bridge tests: in-process emulator + platform + mission on free ports."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from bridge.cli import build_parser
+from bridge.links import AutopilotLink
+from bridge.platform import PlatformFeed, SimClock, open_session
+from bridge.platform_sim import PlatformPublisher, Profile
+from bridge.procs import free_port
+from bridge.service import Mission, MissionConfig, Outcome
+from guidance.scenarios import Case, load_scenario
+from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.scenario import config_from_case
+
+STATIONARY = "scenarios/paper-stationary.toml"
+MANEUVERING = "scenarios/paper-maneuvering.toml"
+
+
+def case_of(path: str, name: str, law: str | None = None) -> Case:
+    case = load_scenario(path).case(name)
+    return case.with_law(law) if law else case
+
+
+def cli_args(*argv: str) -> Any:
+    return build_parser().parse_args(list(argv))
+
+
+@dataclass
+class Flight:
+    outcome: Outcome
+    emu: Emulator
+    injected: dict[str, float] = field(default_factory=dict)
+
+
+def fly_in_process(
+    case: Case,
+    out: Path,
+    *,
+    response: str = "ideal",
+    coupling: str = "rigid",
+    airborne: bool = True,
+    vehicle_params: dict[str, float] | None = None,
+    origins: tuple[Any, Any] = (None, None),
+    platform_fault: str | None = None,
+    platform_fault_at_s: float = math.inf,
+    platform_origin: Any = None,
+    inject: Callable[[Emulator, dict[str, float]], bool] | None = None,
+    **mission: Any,
+) -> Flight:
+    """One lockstep mission against an in-process emulator and platform publisher.
+
+    `inject(emu, record)` is polled from a thread until it returns True (fault injection).
+    """
+    pa, pb = free_port(), free_port()
+    zp = free_port(__import__("socket").SOCK_STREAM)
+    params = {"MPC_TILTMAX_AIR": 70.0, **(vehicle_params or {})}
+    base = EmulatorConfig(
+        vehicles=tuple(
+            VehicleConfig(response=response, params=params, bind_port=0, target_port=t,
+                          start_ned=(0.0, case.link.L * i, 0.0),
+                          origin=origins[i])
+            for i, t in enumerate((pa, pb))
+        ),  # fmt: skip
+        coupling=coupling,
+        lockstep=True,
+        lockstep_timeout_s=5.0 if airborne else 0.25,
+        airborne=airborne,
+    )
+    emu_cfg = config_from_case(case, base, altitude_m=10.0)
+    links = (AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"), AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"))
+    bridge_session = open_session([f"tcp/127.0.0.1:{zp}"], [])
+    pub_session = open_session([], [f"tcp/127.0.0.1:{zp}"])
+    profile = Profile.from_case(case) if platform_origin is None else Profile.from_case(
+        case, origin=platform_origin)  # fmt: skip
+    pub = PlatformPublisher(pub_session, profile, "tandem/platform/state", 50.0, "tandem/clock",
+                            platform_fault, platform_fault_at_s)  # fmt: skip
+    feed = PlatformFeed(bridge_session)
+    emu = Emulator(emu_cfg).start()
+    record: dict[str, float] = {}
+    stop = threading.Event()
+    if inject is not None:
+
+        def poll() -> None:
+            while not stop.is_set():
+                if inject(emu, record):
+                    return
+                time.sleep(0.002)
+
+        threading.Thread(target=poll, daemon=True).start()
+    cfg = MissionConfig(case=case, lockstep=True, engage_airborne=airborne,
+                        **{"end": "hold", "altitude_m": 5.0, **mission})  # fmt: skip
+    try:
+        m = Mission(cfg, *links, feed, out, None, SimClock(bridge_session), log=lambda s: None)
+        outcome = m.run()
+    finally:
+        stop.set()
+        emu.stop()
+        feed.close()
+        pub_session.close()
+        bridge_session.close()
+        for link in links:
+            link.close()
+    return Flight(outcome, emu, record)
+
+
+def at_time(t_s: float, action: Callable[[Emulator], None]) -> Callable[[Emulator, dict], bool]:
+    """An injector: run `action` once the emulator's clock passes t_s; record when."""
+
+    def inject(emu: Emulator, record: dict[str, float]) -> bool:
+        if emu.time_ms / 1000.0 < t_s:
+            return False
+        record["t_s"] = emu.time_ms / 1000.0
+        action(emu)
+        return True
+
+    return inject
+
+
+def with_sim(case: Case, **kw: Any) -> Case:
+    return replace(case, sim=replace(case.sim, **kw))
