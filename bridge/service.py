@@ -641,7 +641,8 @@ class Mission:
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
         e = np.array([math.cos(xi), math.sin(xi)])
         length = float(np.hypot(*(xa - xb)))
-        omega = float(np.cross(e, xva - xvb)) / max(length, 1e-9)
+        dv = xva - xvb
+        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
         tc = terminal_command(
             self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap)
         )
@@ -916,6 +917,7 @@ class Mission:
                 if link_len is not None and link_len.size
                 else None,
                 "timing": _timing_stats(self.timing),
+                "recorded_cycles": self.rec.cycles if self.rec is not None else 0,
                 "vehicle_params": self.params_read,
                 "events": self.events,
             }
