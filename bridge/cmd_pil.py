@@ -60,7 +60,9 @@ def pil(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
     }
     if series:
         z = flight_discrepancy(case, series)
-        result["discrepancy"] = {k: z[k] for k in ("max_abs", "samples", "t_land_sim_s")}
+        result["discrepancy"] = {
+            k: z[k] for k in ("max_abs", "max_abs_all", "r_los_min_m", "samples", "t_land_sim_s")
+        }
         if not args.no_figure:
             result["figure"] = str(_figure(z, out / "pil.png"))
         np.savez_compressed(out / "pil_z.npz", t=z["t"], z1_m=z["z1_m"], z2_deg=z["z2_deg"],

@@ -128,11 +128,17 @@ def summarize(
     }
 
 
+R_LOS_MIN = 0.1  # m, z2 is judged where the range is at least this
+
+
 def flight_discrepancy(case: Case, series: dict[str, np.ndarray]) -> dict[str, Any]:
     """z1 (range), z2 (LOS-angle error), z3 (link error) of a flight against the reference
     simulation of the same case started from the flight's state at engagement.
 
-    Sample k of both is engagement time k dt; compared over their common length.
+    Sample k of both is engagement time k dt; compared over their common length. The LOS
+    angle is ill-conditioned as r -> 0 (a 0.1 mm offset at 1 cm range is 0.6 deg), so
+    `max_abs` takes z2 where the simulated range is at least `R_LOS_MIN`; `max_abs_all`
+    is over every sample.
     """
     from dataclasses import replace
 
@@ -159,6 +165,7 @@ def flight_discrepancy(case: Case, series: dict[str, np.ndarray]) -> dict[str, A
     z1 = s["r"][:n] - ref["r"][:n]
     z2 = np.degrees(wrap(los_f - los_s))
     z3 = np.degrees(wrap(s["e_xi"][:n] - ref["e_xi"][:n]))
+    far = ref["r"][:n] >= R_LOS_MIN
     return {
         "t": s["t"][:n],
         "z1_m": z1,
@@ -166,9 +173,15 @@ def flight_discrepancy(case: Case, series: dict[str, np.ndarray]) -> dict[str, A
         "z3_deg": z3,
         "max_abs": {
             "z1_m": float(np.max(np.abs(z1))),
+            "z2_deg": float(np.max(np.abs(z2[far]))) if np.any(far) else 0.0,
+            "z3_deg": float(np.max(np.abs(z3))),
+        },
+        "max_abs_all": {
+            "z1_m": float(np.max(np.abs(z1))),
             "z2_deg": float(np.max(np.abs(z2))),
             "z3_deg": float(np.max(np.abs(z3))),
         },
+        "r_los_min_m": R_LOS_MIN,
         "samples": int(n),
         "t_land_sim_s": float(ref["t"][-1]),
     }
