@@ -33,6 +33,13 @@ Fault injection (thread-safe, take effect at the next step):
     emu.set_disturbance(i, (an, ae, ad))    # external acceleration on it [m/s^2]
     emu.set_ready(i, False)                 # pre-arm checks fail: ARM refused unless forced
 
+MAVLink 2 signing (`sim_autopilot.signing`, PX4's MAV_SIGN_CFG semantics):
+    key = load_key("tandem.key")            # 32 raw bytes or 64 hex chars, mode 0600
+    EmulatorConfig(..., signing_key=key, require_signing=True)  # --signing-key/--require-signing
+With a key every vehicle signs all it sends. With require_signing a frame without a valid,
+fresh signature is dropped silently (no ACK, no state change) unless PX4 takes its id
+unsigned (RADIO_STATUS, ADSB_VEHICLE, COLLISION); emu.stats(i)["signing"] counts them.
+
 Vehicle start: on the ground, disarmed, in Hold (AUTO.LOITER), or with ``airborne`` armed in
 OFFBOARD holding the start velocity and altitude as if a client had been streaming
 setpoints (without a client the offboard-loss failsafe follows after COM_OF_LOSS_T).
@@ -67,12 +74,16 @@ At start-up the world waits (up to the timeout) for the first setpoint of every 
 from sim_autopilot.config import EmulatorConfig, VehicleConfig
 from sim_autopilot.emulator import Emulator, VehicleTruth
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
+from sim_autopilot.signing import LinkSigning, SigningPolicy, load_key
 
 __all__ = [
     "DEFAULT_ORIGIN",
     "Emulator",
     "EmulatorConfig",
+    "LinkSigning",
     "Origin",
+    "SigningPolicy",
     "VehicleConfig",
     "VehicleTruth",
+    "load_key",
 ]

@@ -2,6 +2,11 @@
 
 Prints one line `READY {"ports": [...], "sysids": [...], ...}` on stdout once the sockets
 are bound (a parent process can wait for it), then runs until interrupted or --duration.
+
+MAVLink 2 signing: `--signing-key FILE` (32 raw bytes or 64 hex chars, mode 0600) signs
+everything the vehicles send; `--require-signing` also refuses frames without a valid
+signature except RADIO_STATUS, ADSB_VEHICLE and COLLISION (as PX4 with MAV_SIGN_CFG set).
+READY says `"signing": "off"|"optional"|"required"`; DONE gives the per-vehicle counters.
 """
 
 from __future__ import annotations
@@ -80,6 +85,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--duration", type=float, default=None, help="exit after this many s")
     p.add_argument("--log", help="CSV world log (positions, link force) per step")
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key file (32 raw bytes or 64 hex chars, mode 0600): sign all",
+    )
+    p.add_argument(
+        "--require-signing",
+        action="store_true",
+        help="refuse unsigned, wrongly signed and replayed frames (PX4's exceptions apart)",
+    )
 
 
 def build_config(args: argparse.Namespace) -> EmulatorConfig:
@@ -115,6 +130,7 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
     if len(binds) != n or len(tgts) != n:
         raise ValueError(f"--bind-ports/--target-ports: give {n} values")
     alt = args.altitude if args.airborne else 0.0
+    key = _signing_key(args)
     vehicles = tuple(
         VehicleConfig(
             response=responses[i],
@@ -138,6 +154,8 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         airborne=args.airborne,
         seed=args.seed,
         origin=args.origin,
+        signing_key=key,
+        require_signing=bool(getattr(args, "require_signing", False)),
     )
     if args.scenario:
         from sim_autopilot.scenario import config_from_case, load_case
@@ -146,6 +164,26 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         if args.link_length is not None or args.sigma is not None:
             raise ValueError("--link-length/--sigma: taken from the scenario, do not give both")
     return replace(cfg)
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    path = getattr(args, "signing_key", None)
+    if getattr(args, "require_signing", False) and path is None:
+        raise ValueError("--require-signing: needs --signing-key FILE")
+    if path is None:
+        return None
+    from sim_autopilot.signing import load_key
+
+    try:
+        return load_key(path)
+    except ValueError as exc:
+        raise ValueError(f"--signing-key: {exc}") from None
+
+
+def _signing_mode(cfg: EmulatorConfig) -> str:
+    if cfg.signing_key is None:
+        return "off"
+    return "required" if cfg.require_signing else "optional"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -169,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         "targets": [ep.target[1] if ep.target else None for ep in emu.endpoints],
         "lockstep": cfg.lockstep,
         "coupling": cfg.coupling,
+        "signing": _signing_mode(cfg),
         "pid": os.getpid(),
     }
     print("READY " + json.dumps(ready), flush=True)
@@ -198,6 +237,11 @@ def run(args: argparse.Namespace) -> int:
         "cpu_percent": round(100.0 * cpu / wall, 1) if wall > 0 else None,
         "messages_sent": sent,
         "errors": len(emu.errors),
+        "signing": (
+            None
+            if cfg.signing_key is None
+            else [emu.stats(i)["signing"] for i in range(len(emu.nodes))]
+        ),
     }
     print("DONE " + json.dumps(summary), flush=True)
     return 0 if not emu.errors else 1

@@ -90,6 +90,10 @@ class EmulatorConfig:
     origin: Origin = DEFAULT_ORIGIN
     host: str = "127.0.0.1"
     link_tolerance_m: float = 1e-3
+    # MAVLink 2 signing (sim_autopilot.signing): with a key every vehicle signs all it sends;
+    # require_signing refuses frames without a valid signature except PX4's unsigned ids.
+    signing_key: bytes | None = field(default=None, repr=False)
+    require_signing: bool = False
 
     def __post_init__(self) -> None:
         if not self.vehicles:
@@ -128,6 +132,14 @@ class EmulatorConfig:
                 )
             if a[2] != b[2]:
                 raise ValueError("vehicles: rigid coupling needs a common start altitude")
+        if self.signing_key is not None and (
+            not isinstance(self.signing_key, bytes)
+            or len(self.signing_key) != 32
+            or not any(self.signing_key)
+        ):
+            raise ValueError("signing_key: must be 32 bytes, not all zero (see signing.load_key)")
+        if self.require_signing and self.signing_key is None:
+            raise ValueError("require_signing: needs a signing_key")
         sysids = [v.sysid or i + 1 for i, v in enumerate(self.vehicles)]
         if len(set(sysids)) != len(sysids):
             raise ValueError("vehicles: system ids must be distinct")

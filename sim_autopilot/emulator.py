@@ -19,6 +19,7 @@ from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfi
 from sim_autopilot.endpoint import Endpoint
 from sim_autopilot.params import ParamStore
 from sim_autopilot.setpoint import Setpoint
+from sim_autopilot.signing import LinkSigning, SigningPolicy
 from sim_autopilot.vehicle import Targets, Vehicle
 from sim_autopilot.world import Start, World
 
@@ -157,7 +158,14 @@ class Emulator:
                 port = BASE_BIND_PORT + i if vc.bind_port is None else vc.bind_port
                 tport = BASE_TARGET_PORT + i if vc.target_port is None else vc.target_port
                 target = None if tport == -1 else ("127.0.0.1", tport)
-                self.endpoints.append(Endpoint(node, "127.0.0.1", port, target, cfg.lockstep))
+                signing = (
+                    None
+                    if cfg.signing_key is None
+                    else LinkSigning(cfg.signing_key, SigningPolicy(require=cfg.require_signing))
+                )
+                self.endpoints.append(
+                    Endpoint(node, "127.0.0.1", port, target, cfg.lockstep, signing)
+                )
         except OSError:
             for ep in self.endpoints:
                 ep.close()
@@ -388,7 +396,8 @@ class Emulator:
             self.nodes[i].commander.ready = ready
 
     def stats(self, i: int) -> dict[str, Any]:
-        """Counters of vehicle i's endpoint (messages sent by id, received, rejected)."""
+        """Counters of vehicle i's endpoint (messages sent by id, received, rejected, and
+        ``signing``: `SigningCounters.as_dict()` or None without a key)."""
         with self._lock:
             ep = self.endpoints[i]
             return {
@@ -397,6 +406,7 @@ class Emulator:
                 "rejected": ep.rejected,
                 "setpoints_rejected": dict(ep.sp_reject_reasons),
                 "stalls": self._clock.stalls,
+                "signing": None if ep.signing is None else ep.signing.counters.as_dict(),
             }
 
     def wait_until(self, predicate: Any, timeout_s: float, poll_s: float = 0.01) -> bool:

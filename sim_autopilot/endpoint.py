@@ -5,6 +5,11 @@ configured target (127.0.0.1:14540+i by default) and to the last address that se
 valid frame. Each datagram is parsed on its own (pymavlink, robust parsing), so a
 truncated or corrupt frame never swallows the next one. Messages are handled with PX4's
 semantics (see WIRE.md); the vehicle state lives in the node (`Node` in emulator.py).
+
+With signing (`sim_autopilot.signing`), everything sent is signed, and each received frame
+is checked before anything else looks at it: a refused frame is dropped silently, as PX4's
+parser drops it (no COMMAND_ACK, no state change, no proof of life, not taken as the peer
+address), and counted in `signing.counters`.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from sim_autopilot import commander as cm
 from sim_autopilot import geo
 from sim_autopilot.params import SPEC_BY_NAME, SPECS, decode_wire, encode_wire
 from sim_autopilot.setpoint import parse_setpoint
+from sim_autopilot.signing import LinkSigning
 
 if TYPE_CHECKING:
     from sim_autopilot.emulator import Node
@@ -82,6 +88,7 @@ class Endpoint:
         bind_port: int,
         target: tuple[str, int] | None,
         lockstep: bool,
+        signing: LinkSigning | None = None,
     ) -> None:
         self.node = node
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -93,6 +100,10 @@ class Endpoint:
         self.lockstep = lockstep
         self.mav = MSG.MAVLink(_Sink(self), srcSystem=node.sysid, srcComponent=node.compid)
         self.mav.robust_parsing = True
+        self.signing = signing
+        if signing is not None:
+            signing.sign_outgoing(self.mav)
+        # The parser has no key: pymavlink does no signature checks of its own here.
         self.parser = MSG.MAVLink(None, srcSystem=node.sysid, srcComponent=node.compid)
         self.parser.robust_parsing = True
         self.interval_us: dict[int, int] = {
@@ -122,6 +133,8 @@ class Endpoint:
                 self.sock.sendto(buf, addr)
 
     def send(self, msg: Any) -> None:
+        if self.signing is not None:
+            self.signing.before_send(self.mav)
         self.mav.send(msg)
         mid = msg.get_msgId()
         self.sent[mid] = self.sent.get(mid, 0) + 1
@@ -156,6 +169,8 @@ class Endpoint:
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 self.rejected += 1
+                continue
+            if self.signing is not None and not self.signing.accepts(msg.get_msgbuf()):
                 continue
             self.received += 1
             self.peer = addr
