@@ -36,8 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--response", default="px4", choices=("ideal", "lag", "px4"))
     p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
     p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
-    p.add_argument("--vehicle-param", action="append", default=None, metavar="NAME=VALUE",
-                   help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})")
+    p.add_argument(
+        "--vehicle-param",
+        action="append",
+        default=None,
+        metavar="NAME=VALUE",
+        help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})",
+    )
     add_mission_arguments(p)
     p.set_defaults(func=run, altitude=5.0)
 
@@ -57,7 +62,10 @@ def fly_emulated(
     cfg = mission_config(args, case, lockstep=lockstep, engage_airborne=engage_airborne)
     pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
     # bind our sockets first: the emulator's first heartbeat must find them
-    links = (AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"), AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"))
+    links = (
+        AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
+        AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
+    )
     if args.vehicle_param is not None:
         params: tuple[str, ...] = tuple(args.vehicle_param)
     else:  # the drag figure belongs to the px4 response only
@@ -66,12 +74,30 @@ def fly_emulated(
     try:
         helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
         helpers.append(
-            start_emulator(scenario, case_name, (pa, pb), args.response, args.coupling,
-                           lockstep=lockstep, airborne=airborne, altitude_m=args.altitude,
-                           params=params, extra=emulator_extra)  # fmt: skip
+            start_emulator(
+                scenario,
+                case_name,
+                (pa, pb),
+                args.response,
+                args.coupling,
+                lockstep=lockstep,
+                airborne=airborne,
+                altitude_m=args.altitude,
+                params=params,
+                extra=emulator_extra,
+            )
         )
-        return fly(cfg, "", "", out, listen=[f"tcp/127.0.0.1:{zp}"], links=links,
-                   rrd=not args.no_rrd, spawn=args.spawn, viewer=args.connect)  # fmt: skip
+        return fly(
+            cfg,
+            "",
+            "",
+            out,
+            listen=[f"tcp/127.0.0.1:{zp}"],
+            links=links,
+            rrd=not args.no_rrd,
+            spawn=args.spawn,
+            viewer=args.connect,
+        )
     finally:
         for h in reversed(helpers):
             h.stop()
@@ -89,8 +115,10 @@ def run(args: argparse.Namespace) -> int:
     for scenario, case_name in flights:
         out = root / case_name
         out.mkdir(parents=True, exist_ok=True)
-        print(f"\n### {case_name}: {args.response} vehicles, {args.coupling} payload, "
-              f"{'real time' if args.realtime else 'lockstep'}, {args.setpoint_mode} setpoints")  # fmt: skip
+        print(
+            f"\n### {case_name}: {args.response} vehicles, {args.coupling} payload, "
+            f"{'real time' if args.realtime else 'lockstep'}, {args.setpoint_mode} setpoints"
+        )
         try:
             outcome = fly_emulated(args, scenario, case_name, out)
         except (RuntimeError, ValueError) as exc:
@@ -100,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
         ok = ok and outcome.delivered
         if outcome.reason.startswith("SIGINT") or outcome.reason.startswith("SIGTERM"):
             break
-    print(f"\n{'ALL DELIVERED' if ok else 'NOT ALL DELIVERED'} in {time.monotonic() - t0:.1f} s; "
-          f"runs in {root}")  # fmt: skip
+    print(
+        f"\n{'ALL DELIVERED' if ok else 'NOT ALL DELIVERED'} in {time.monotonic() - t0:.1f} s; "
+        f"runs in {root}"
+    )
     return 0 if ok else 1

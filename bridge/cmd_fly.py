@@ -29,21 +29,37 @@ DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by fly, demo and pil."""
     p.add_argument("--law", choices=("paper", "smooth"), help="override the scenario's law")
-    p.add_argument("--mode", dest="setpoint_mode", choices=("accel", "track"), default="track",
-                   help="setpoints: accel (paper interface) or track (PX4 position control)")
+    p.add_argument(
+        "--mode",
+        dest="setpoint_mode",
+        choices=("accel", "track"),
+        default="track",
+        help="setpoints: accel (paper interface) or track (PX4 position control)",
+    )
     p.add_argument("--rate", type=float, default=100.0, help="guidance loop rate [Hz]")
     p.add_argument("--altitude", type=float, default=10.0, help="mission height [m]")
-    p.add_argument("--end", choices=("land", "hold"), default="land",
-                   help="after delivery: land on the platform or hold")
+    p.add_argument(
+        "--end",
+        choices=("land", "hold"),
+        default="land",
+        help="after delivery: land on the platform or hold",
+    )
     p.add_argument("--telemetry-timeout", type=float, default=0.3, help="[s]")
     p.add_argument("--platform-timeout", type=float, default=0.3, help="[s]")
     p.add_argument("--link-tolerance", type=float, default=0.5, help="|A-B| - L bound [m]")
     p.add_argument("--geofence", type=float, default=1000.0, help="radius about origin [m]")
-    p.add_argument("--terminal-radius", type=float, default=None,
-                   help="range at which the delivery is made [m] (default: scenario r_land)")
+    p.add_argument(
+        "--terminal-radius",
+        type=float,
+        default=None,
+        help="range at which the delivery is made [m] (default: scenario r_land)",
+    )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
-    p.add_argument("--set-failsafe-hold", action="store_true",
-                   help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles")
+    p.add_argument(
+        "--set-failsafe-hold",
+        action="store_true",
+        help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles",
+    )
     p.add_argument("--out", help="output directory (default runs/<timestamp>)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--no-rrd", action="store_true", help="do not write engagement.rrd")
@@ -60,8 +76,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--platform-key", default=DEFAULT_KEY)
     p.add_argument("--zenoh-listen", action="append", default=None, metavar="ENDPOINT")
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("--lockstep", action="store_true",
-                   help="the vehicles are an emulator in lockstep: pace by their telemetry")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="the vehicles are an emulator in lockstep: pace by their telemetry",
+    )
     add_mission_arguments(p)
     p.set_defaults(func=run)
 
@@ -127,7 +146,11 @@ def report(outcome: Outcome, out: Path) -> str:
     s = outcome.summary
 
     def f(x: Any, fmt: str = ".3f") -> str:
-        return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+        return (
+            "n/a"
+            if x is None or (isinstance(x, float) and not math.isfinite(x))
+            else format(x, fmt)
+        )
 
     lines = [
         f"== {s.get('scenario')} / {s.get('case')} ({s.get('law')} law, {s.get('setpoint_mode')} "
@@ -141,21 +164,32 @@ def report(outcome: Outcome, out: Path) -> str:
     ]
     if s.get("los_error_deg") is not None:
         lines.append(f"  LOS error          {f(s.get('los_error_deg'))} deg")
-    lines.append(f"  link error         {f(s.get('link_error_deg'))} deg; "
-                 f"max | |A-B| - L | {f(s.get('link_length_max_error_m'), '.4f')} m")
+    lines.append(
+        f"  link error         {f(s.get('link_error_deg'))} deg; "
+        f"max | |A-B| - L | {f(s.get('link_length_max_error_m'), '.4f')} m"
+    )
     pk = s.get("peak_accel_mps2") or {}
     if pk:
-        lines.append("  peak accel [m/s^2] " + ", ".join(
-            f"{k} ({f(v[0], '.1f')}, {f(v[1], '.1f')})" for k, v in pk.items()))
+        lines.append(
+            "  peak accel [m/s^2] "
+            + ", ".join(f"{k} ({f(v[0], '.1f')}, {f(v[1], '.1f')})" for k, v in pk.items())
+        )
     term = s.get("terminal") or {}
     if "touchdown_range_m" in term:
-        lines.append(f"  touchdown          range {f(term['touchdown_range_m'])} m, link error "
-                     f"{f(term['touchdown_link_error_deg'])} deg, {f(term['touchdown_t_s'], '.2f')} s")
+        lines.append(
+            f"  touchdown          range {f(term['touchdown_range_m'])} m, link error "
+            f"{f(term['touchdown_link_error_deg'])} deg, {f(term['touchdown_t_s'], '.2f')} s"
+        )
     b = s.get("bounds_s") or {}
     if b:
-        lines.append("  theorem bounds [s] " + ", ".join(
-            f"{k} {f(v, '.2f') if isinstance(v, float) else v}" for k, v in b.items()
-            if isinstance(v, float | int | type(None))))
+        lines.append(
+            "  theorem bounds [s] "
+            + ", ".join(
+                f"{k} {f(v, '.2f') if isinstance(v, float) else v}"
+                for k, v in b.items()
+                if isinstance(v, float | int | type(None))
+            )
+        )
     if s.get("safety"):
         lines.append(f"  safety             {s['safety'].get('reason')}")
     lines.append(f"  recording          {out / 'engagement.rrd'}")
@@ -172,7 +206,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"tandem fly: {exc}", file=sys.stderr)
         return 2
     listen = args.zenoh_listen if args.zenoh_listen is not None else ["tcp/127.0.0.1:7447"]
-    outcome = fly(cfg, args.a, args.b, out, args.platform_key, listen, args.zenoh_connect,
-                  rrd=not args.no_rrd, spawn=args.spawn, viewer=args.connect)  # fmt: skip
+    outcome = fly(
+        cfg,
+        args.a,
+        args.b,
+        out,
+        args.platform_key,
+        listen,
+        args.zenoh_connect,
+        rrd=not args.no_rrd,
+        spawn=args.spawn,
+        viewer=args.connect,
+    )
     print(report(outcome, out))
     return 0 if outcome.delivered else 1

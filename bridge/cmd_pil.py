@@ -12,7 +12,6 @@ the pure simulation of the same case from the same engagement state, as numbers
 from __future__ import annotations
 
 import argparse
-import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -41,8 +40,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def pil(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
     """One PIL run: (Outcome, the PIL report dict)."""
     extra = ("--lockstep-timeout", "30") if not args.realtime else ()
-    outcome = fly_emulated(args, args.scenario, args.case, out, airborne=True,
-                           engage_airborne=True, emulator_extra=extra)  # fmt: skip
+    outcome = fly_emulated(
+        args,
+        args.scenario,
+        args.case,
+        out,
+        airborne=True,
+        engage_airborne=True,
+        emulator_extra=extra,
+    )
     series = dict(np.load(out / "series.npz")) if (out / "series.npz").exists() else {}
     case = load_case(args.scenario, args.case, args.law)
     timing = outcome.summary.get("timing", {})
@@ -65,8 +71,9 @@ def pil(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:
         }
         if not args.no_figure:
             result["figure"] = str(_figure(z, out / "pil.png"))
-        np.savez_compressed(out / "pil_z.npz", t=z["t"], z1_m=z["z1_m"], z2_deg=z["z2_deg"],
-                            z3_deg=z["z3_deg"])  # fmt: skip
+        np.savez_compressed(
+            out / "pil_z.npz", t=z["t"], z1_m=z["z1_m"], z2_deg=z["z2_deg"], z3_deg=z["z3_deg"]
+        )
     write_json(out / "pil.json", result)
     return outcome, result
 
@@ -85,9 +92,11 @@ def _figure(z: dict[str, Any], path: Path) -> Path:
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     for ax, key, label in zip(
-        axes, ("z1_m", "z2_deg", "z3_deg"), ("z1 range [m]", "z2 LOS error [deg]",
-                                              "z3 link error [deg]"), strict=True
-    ):  # fmt: skip
+        axes,
+        ("z1_m", "z2_deg", "z3_deg"),
+        ("z1 range [m]", "z2 LOS error [deg]", "z3 link error [deg]"),
+        strict=True,
+    ):
         ax.plot(z["t"], z[key], lw=0.8)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -107,22 +116,30 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         outcome, res = pil(args, out)
-    except (RuntimeError, ValueError, socket.error) as exc:
+    except (OSError, RuntimeError, ValueError) as exc:
         print(f"tandem pil: {exc}", file=sys.stderr)
         return 2
     print(report(outcome, out))
     c, lat = res["compute_ms"] or {}, res["telemetry_to_setpoint_ms"] or {}
-    print(f"  guidance compute   mean {c.get('mean', float('nan')):.3f} ms, p99 "
-          f"{c.get('p99', float('nan')):.3f} ms, max {c.get('max', float('nan')):.3f} ms")
-    print(f"  telemetry->setpoint mean {lat.get('mean', float('nan')):.3f} ms, p99 "
-          f"{lat.get('p99', float('nan')):.3f} ms, max {lat.get('max', float('nan')):.3f} ms")
+    print(
+        f"  guidance compute   mean {c.get('mean', float('nan')):.3f} ms, p99 "
+        f"{c.get('p99', float('nan')):.3f} ms, max {c.get('max', float('nan')):.3f} ms"
+    )
+    print(
+        f"  telemetry->setpoint mean {lat.get('mean', float('nan')):.3f} ms, p99 "
+        f"{lat.get('p99', float('nan')):.3f} ms, max {lat.get('max', float('nan')):.3f} ms"
+    )
     if res.get("cycle_jitter_ms"):
         j = res["cycle_jitter_ms"]
-        print(f"  cycle jitter       p50 {j['p50']:.3f} ms, p99 {j['p99']:.3f} ms, "
-              f"max {j['max']:.3f} ms")
+        print(
+            f"  cycle jitter       p50 {j['p50']:.3f} ms, p99 {j['p99']:.3f} ms, "
+            f"max {j['max']:.3f} ms"
+        )
     if "discrepancy" in res:
         m = res["discrepancy"]["max_abs"]
-        print(f"  vs simulation      max |z1| {m['z1_m']:.4f} m, |z2| {m['z2_deg']:.4f} deg, "
-              f"|z3| {m['z3_deg']:.4f} deg over {res['discrepancy']['samples']} samples")
+        print(
+            f"  vs simulation      max |z1| {m['z1_m']:.4f} m, |z2| {m['z2_deg']:.4f} deg, "
+            f"|z3| {m['z3_deg']:.4f} deg over {res['discrepancy']['samples']} samples"
+        )
     print(f"  PIL report         {out / 'pil.json'}")
     return 0 if outcome.delivered else 1

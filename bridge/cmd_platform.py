@@ -36,8 +36,11 @@ def _origin(text: str) -> Geodetic:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("platform", help="publish a simulated landing platform on Zenoh")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--maneuver", choices=("M1", "M2", "M3", "M4", "M5"),
-                     help="the paper's maneuvering platform with this maneuver")
+    src.add_argument(
+        "--maneuver",
+        choices=("M1", "M2", "M3", "M4", "M5"),
+        help="the paper's maneuvering platform with this maneuver",
+    )
     src.add_argument("--stationary", action="store_true", help="the paper's stationary platform")
     src.add_argument("--profile", help="TOML profile (see bridge/platform_sim.py)")
     src.add_argument("--scenario", help="scenario TOML (with --case)")
@@ -46,15 +49,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--deck", type=float, default=0.0, help="deck height: NED down [m]")
     p.add_argument("--key", default=DEFAULT_KEY)
     p.add_argument("--rate", type=float, default=50.0, help="[Hz]")
-    p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447)")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447)",
+    )
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("--clock", nargs="?", const=CLOCK_KEY, default=None, metavar="KEY",
-                   help=f"follow the lockstep mission clock on KEY (default {CLOCK_KEY})")
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        const=CLOCK_KEY,
+        default=None,
+        metavar="KEY",
+        help=f"follow the lockstep mission clock on KEY (default {CLOCK_KEY})",
+    )
     p.add_argument("--duration", type=float, default=math.inf, help="stop after [s]")
     p.add_argument("--fault", choices=("nan", "stop"), help="inject a fault (tests)")
-    p.add_argument("--fault-at", type=float, default=math.inf,
-                   help="engagement time of the fault [s]")
+    p.add_argument(
+        "--fault-at", type=float, default=math.inf, help="engagement time of the fault [s]"
+    )
     p.set_defaults(func=run)
 
 
@@ -79,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"tandem platform: {exc}", file=sys.stderr)
         return 2
-    pub = PlatformPublisher(session, profile, args.key, args.rate, args.clock, args.fault,
-                            args.fault_at)  # fmt: skip
+    pub = PlatformPublisher(
+        session, profile, args.key, args.rate, args.clock, args.fault, args.fault_at
+    )
     done = threading.Event()
 
     def _stop(*_: Any) -> None:
@@ -89,8 +105,10 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    print(f"READY platform on {args.key} ({'mission clock' if args.clock else 'wall clock'})",
-          flush=True)  # fmt: skip
+    print(
+        f"READY platform on {args.key} ({'mission clock' if args.clock else 'wall clock'})",
+        flush=True,
+    )
     try:
         if args.clock:
             done.wait(None if math.isinf(args.duration) else args.duration)

@@ -24,11 +24,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, as PX4 speaks on its API port
 
-from pymavlink import mavutil  # noqa: E402
+import contextlib
 
-from bridge.frames import Geodetic, origin_from_home  # noqa: E402
+from pymavlink import mavutil
+
+from bridge.frames import Geodetic, origin_from_home
 
 mavutil.set_dialect("common")
 mavlink = mavutil.mavlink
@@ -46,10 +49,19 @@ TAKEOFF: Mode = (4, 2)
 LAND: Mode = (4, 6)
 RTL: Mode = (4, 5)
 MODE_NAMES = {
-    (1, 0): "MANUAL", (2, 0): "ALTCTL", POSCTL: "POSCTL", OFFBOARD: "OFFBOARD", (5, 0): "ACRO",
-    (7, 0): "STABILIZED", (4, 1): "AUTO.READY", TAKEOFF: "AUTO.TAKEOFF", HOLD: "AUTO.LOITER",
-    (4, 4): "AUTO.MISSION", RTL: "AUTO.RTL", LAND: "AUTO.LAND",
-}  # fmt: skip
+    (1, 0): "MANUAL",
+    (2, 0): "ALTCTL",
+    POSCTL: "POSCTL",
+    OFFBOARD: "OFFBOARD",
+    (5, 0): "ACRO",
+    (7, 0): "STABILIZED",
+    (4, 1): "AUTO.READY",
+    TAKEOFF: "AUTO.TAKEOFF",
+    HOLD: "AUTO.LOITER",
+    (4, 4): "AUTO.MISSION",
+    RTL: "AUTO.RTL",
+    LAND: "AUTO.LAND",
+}
 
 LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
 
@@ -272,10 +284,23 @@ class AutopilotLink:
             return False
         p, v, a = sp.pos, sp.vel, sp.acc
         self.conn.mav.set_position_target_local_ned_send(
-            int(t_boot_ms) & 0xFFFFFFFF, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, sp.type_mask,
-            float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
-            float(a[0]), float(a[1]), float(a[2]), float(sp.yaw), float(sp.yaw_rate),
-        )  # fmt: skip
+            int(t_boot_ms) & 0xFFFFFFFF,
+            self.sysid,
+            1,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            sp.type_mask,
+            float(p[0]),
+            float(p[1]),
+            float(p[2]),
+            float(v[0]),
+            float(v[1]),
+            float(v[2]),
+            float(a[0]),
+            float(a[1]),
+            float(a[2]),
+            float(sp.yaw),
+            float(sp.yaw_rate),
+        )
         return True
 
     def send_command(self, command: int, params: tuple[float, ...], confirmation: int = 0) -> None:
@@ -356,7 +381,9 @@ class AutopilotLink:
 
     def land(self, tick: Callable[[], None] | None = None) -> Result:
         nan = math.nan
-        return self.command(mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, nan, nan, nan, nan), tick=tick)
+        return self.command(
+            mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, nan, nan, nan, nan), tick=tick
+        )
 
     def request_message(self, msg_id: int, tick: Callable[[], None] | None = None) -> Result:
         return self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, (float(msg_id),), tick=tick)
@@ -411,21 +438,24 @@ class AutopilotLink:
             return Result.SUCCESS
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for msg_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            for msg_id in (
+                mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+            ):
                 self.send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, (float(msg_id),))
             if self._wait(lambda: self.origin is not None, 0.5, tick):
                 return Result.SUCCESS
         return Result.TIMEOUT
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(OSError):
             self.conn.close()
-        except OSError:
-            pass
 
     # ------------------------------------------------------------------ waiting
 
-    def _wait(self, cond: Callable[[], bool], timeout: float, tick: Callable[[], None] | None) -> bool:
+    def _wait(
+        self, cond: Callable[[], bool], timeout: float, tick: Callable[[], None] | None
+    ) -> bool:
         deadline = time.monotonic() + timeout
         while True:
             self.poll()
@@ -471,6 +501,11 @@ def _param_decode(wire: float, ptype: int) -> float:
     """PX4 sends INT32 values byte-wise in the float field."""
     if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32):
         return float(struct.unpack("<i", struct.pack("<f", wire))[0])
-    if ptype in (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16):
+    if ptype in (
+        mavlink.MAV_PARAM_TYPE_INT8,
+        mavlink.MAV_PARAM_TYPE_INT16,
+        mavlink.MAV_PARAM_TYPE_UINT8,
+        mavlink.MAV_PARAM_TYPE_UINT16,
+    ):
         return float(struct.unpack("<i", struct.pack("<f", wire))[0])
     return float(wire)

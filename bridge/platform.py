@@ -32,6 +32,7 @@ scouting off: no router needed, and tests on one machine do not find each other.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import struct
@@ -78,12 +79,22 @@ class PlatformState:
     def encode(self) -> bytes:
         o = self.origin
         return struct.pack(
-            PLATFORM_FORMAT, MAGIC, VERSION, self.clock,
+            PLATFORM_FORMAT,
+            MAGIC,
+            VERSION,
+            self.clock,
             (FLAG_STATIONARY if self.stationary else 0) | (FLAG_RUNNING if self.running else 0),
-            self.seq & 0xFFFFFFFF, int(self.stamp_us),
-            o.lat_deg, o.lon_deg, o.alt_m, *map(float, self.pos_ned), *map(float, self.vel_ned),
-            *map(float, self.acc_ned), float(self.a_max), float(self.heading_deg),
-        )  # fmt: skip
+            self.seq & 0xFFFFFFFF,
+            int(self.stamp_us),
+            o.lat_deg,
+            o.lon_deg,
+            o.alt_m,
+            *map(float, self.pos_ned),
+            *map(float, self.vel_ned),
+            *map(float, self.acc_ned),
+            float(self.a_max),
+            float(self.heading_deg),
+        )
 
 
 def decode(data: bytes) -> PlatformState:
@@ -128,7 +139,9 @@ def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = No
     return conf
 
 
-def open_session(listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Session:
+def open_session(
+    listen: list[str] | None = None, connect: list[str] | None = None
+) -> zenoh.Session:
     for ep in [*(listen or []), *(connect or [])]:
         if "/" not in ep:
             raise ValueError(f"zenoh endpoint {ep!r}: must look like tcp/127.0.0.1:7447")
@@ -206,14 +219,13 @@ class PlatformFeed:
         pos = frame.from_local(st.origin, st.pos_ned)
         pos = pos + st.vel_ned * tau + 0.5 * st.acc_ned * tau * tau
         vel = st.vel_ned + st.acc_ned * tau
-        return PlatformFix(pos=pos, vel=vel, acc=st.acc_ned.copy(), age_s=age, seq=st.seq,
-                           a_max=st.a_max)  # fmt: skip
+        return PlatformFix(
+            pos=pos, vel=vel, acc=st.acc_ned.copy(), age_s=age, seq=st.seq, a_max=st.a_max
+        )
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(zenoh.ZError):
             self._sub.undeclare()
-        except zenoh.ZError:
-            pass
 
 
 class SimClock:

@@ -78,7 +78,9 @@ class Profile:
         return max(s.maneuver.magnitude for s in self.segments)
 
     @classmethod
-    def from_case(cls, case: Case, origin: Geodetic = DEFAULT_ORIGIN, down_m: float = 0.0) -> Profile:
+    def from_case(
+        cls, case: Case, origin: Geodetic = DEFAULT_ORIGIN, down_m: float = 0.0
+    ) -> Profile:
         ini = case.initial
         return cls(
             p0=np.array(ini.p_p, float),
@@ -219,7 +221,7 @@ class PlatformPublisher:
         if fault not in (None, "nan", "stop"):
             raise ValueError(f"fault: must be 'nan' or 'stop' (got {fault!r})")
         self.model = PlatformModel(profile)
-        self.period_us = int(round(1e6 / rate_hz))
+        self.period_us = round(1e6 / rate_hz)
         self.pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
         self.seq = 0
         self.fault, self.fault_at_s = fault, fault_at_s

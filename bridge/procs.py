@@ -95,10 +95,23 @@ def start_emulator(
 ) -> Helper:
     """`python -m sim_autopilot` for a scenario case; sends to 127.0.0.1:targets."""
     argv = [
-        "-m", "sim_autopilot", "--scenario", scenario, "--case", case, "--response", response,
-        "--coupling", coupling, "--bind-ports", "0,0", "--target-ports",
-        f"{targets[0]},{targets[1]}", "--altitude", str(altitude_m),
-    ]  # fmt: skip
+        "-m",
+        "sim_autopilot",
+        "--scenario",
+        scenario,
+        "--case",
+        case,
+        "--response",
+        response,
+        "--coupling",
+        coupling,
+        "--bind-ports",
+        "0,0",
+        "--target-ports",
+        f"{targets[0]},{targets[1]}",
+        "--altitude",
+        str(altitude_m),
+    ]
     if lockstep:
         argv.append("--lockstep")
     if airborne:
@@ -119,9 +132,16 @@ def start_platform(
 ) -> Helper:
     """`tandem platform` for a scenario case, connecting to the bridge's Zenoh port."""
     argv = [
-        "-m", "bridge.cli", "platform", "--scenario", scenario, "--case", case,
-        "--connect", f"tcp/127.0.0.1:{zenoh_port}",
-    ]  # fmt: skip
+        "-m",
+        "bridge.cli",
+        "platform",
+        "--scenario",
+        scenario,
+        "--case",
+        case,
+        "--connect",
+        f"tcp/127.0.0.1:{zenoh_port}",
+    ]
     if clock:
         argv.append("--clock")
     argv += list(extra)

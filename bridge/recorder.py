@@ -21,8 +21,16 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 SCALARS = (
-    "S1", "S_los", "S_xi", "r", "theta_deg", "rho_deg", "e_xi_deg", "link_error_m", "alt_m",
-)  # fmt: skip
+    "S1",
+    "S_los",
+    "S_xi",
+    "r",
+    "theta_deg",
+    "rho_deg",
+    "e_xi_deg",
+    "link_error_m",
+    "alt_m",
+)
 VECTORS = ("a_U", "a_A", "a_B")
 POINTS = ("A", "B", "U", "P")
 
@@ -137,7 +145,11 @@ class Recorder:
                 )
         if final:
             for k in POINTS:
-                self.rec.log(f"/world/{k}", rr.Points3D.from_fields(colors=[self.colors[k]], radii=[0.3]), static=True)
+                self.rec.log(
+                    f"/world/{k}",
+                    rr.Points3D.from_fields(colors=[self.colors[k]], radii=[0.3]),
+                    static=True,
+                )
 
     def close(self) -> None:
         self.flush(final=True)

@@ -29,6 +29,7 @@ clock paces a fixed-rate loop and ages are arrival ages.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
@@ -67,7 +68,7 @@ OBL_ACTIONS = {
 }
 
 
-class SafetyStop(Exception):
+class SafetyStop(Exception):  # noqa: N818 - a stop, not an error
     """A safety trigger; the message is the reason."""
 
 
@@ -103,7 +104,9 @@ class MissionConfig:
 
     def __post_init__(self) -> None:
         if self.setpoint_mode not in sp.MODES:
-            raise ValueError(f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})")
+            raise ValueError(
+                f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})"
+            )
         if self.track_feedback not in ("reference", "measured"):
             raise ValueError(
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
@@ -111,9 +114,16 @@ class MissionConfig:
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (
-            "rate_hz", "altitude_m", "climb_mps", "descent_mps", "telemetry_timeout_s",
-            "platform_timeout_s", "link_tolerance_m", "geofence_m", "ceiling_m",
-        ):  # fmt: skip
+            "rate_hz",
+            "altitude_m",
+            "climb_mps",
+            "descent_mps",
+            "telemetry_timeout_s",
+            "platform_timeout_s",
+            "link_tolerance_m",
+            "geofence_m",
+            "ceiling_m",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
@@ -146,10 +156,8 @@ class _Stop:
 
     def install(self) -> None:
         for s in (signal.SIGINT, signal.SIGTERM):
-            try:
+            with contextlib.suppress(ValueError):  # not the main thread: no handler
                 self._old[s] = signal.signal(s, self._handler)
-            except ValueError:  # not the main thread
-                pass
 
     def _handler(self, signum: int, frame: Any) -> None:
         self.signal = signal.Signals(signum).name
@@ -275,7 +283,7 @@ class Mission:
     def _engage_us(self) -> int:
         if self.t_engage_s is None or not self.cfg.lockstep:
             return -1
-        return int(round(self.t_engage_s * 1e6))
+        return round(self.t_engage_s * 1e6)
 
     # ------------------------------------------------------------------ phases
 
@@ -299,7 +307,7 @@ class Mission:
         except SafetyStop as exc:
             reason = str(exc)
             self._hold(reason)
-        except Exception as exc:  # noqa: BLE001 - any exception ends in a hold
+        except Exception as exc:
             reason = f"exception: {type(exc).__name__}: {exc}"
             self._hold(reason)
         finally:
@@ -326,7 +334,10 @@ class Mission:
             if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
                 link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
                 link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
-            if link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream) is not Result.SUCCESS:
+            if (
+                link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
+                is not Result.SUCCESS
+            ):
                 raise SafetyStop(f"{link.name}: no GPS_GLOBAL_ORIGIN or HOME_POSITION")
             o = link.origin
             assert o is not None
@@ -389,8 +400,10 @@ class Mission:
             )
         p_p, _, _ = self._platform()
         self.deck_down = float(p_p[2])
-        self._event(f"|A-B| = {length:.3f} m (L = {case.link.L} m); platform at "
-                    f"N {p_p[0]:.2f} E {p_p[1]:.2f} D {p_p[2]:.2f}")  # fmt: skip
+        self._event(
+            f"|A-B| = {length:.3f} m (L = {case.link.L} m); platform at "
+            f"N {p_p[0]:.2f} E {p_p[1]:.2f} D {p_p[2]:.2f}"
+        )
         if cfg.check_params:
             self._check_limits()
         self._goto("ARM", "preflight passed")
@@ -400,14 +413,23 @@ class Mission:
         for link in self.links:
             vals = {
                 n: link.get_param(n, tick=self._stream)
-                for n in ("MPC_XY_VEL_MAX", "MPC_ACC_HOR_MAX", "MPC_TILTMAX_AIR", "COM_OF_LOSS_T",
-                          "COM_OBL_RC_ACT")
-            }  # fmt: skip
+                for n in (
+                    "MPC_XY_VEL_MAX",
+                    "MPC_ACC_HOR_MAX",
+                    "MPC_TILTMAX_AIR",
+                    "COM_OF_LOSS_T",
+                    "COM_OBL_RC_ACT",
+                )
+            }
             self.params_read.update({f"{link.name}.{k}": v for k, v in vals.items()})
             for n, v in vals.items():
                 if v is None:
                     raise SafetyStop(f"preflight: {link.name} did not answer parameter {n}")
-            v_max, a_hor, tilt = vals["MPC_XY_VEL_MAX"], vals["MPC_ACC_HOR_MAX"], vals["MPC_TILTMAX_AIR"]
+            v_max, a_hor, tilt = (
+                vals["MPC_XY_VEL_MAX"],
+                vals["MPC_ACC_HOR_MAX"],
+                vals["MPC_TILTMAX_AIR"],
+            )
             assert v_max is not None and a_hor is not None and tilt is not None
             a_tilt = G * math.tan(math.radians(tilt))
             if lim.v_max > v_max + 1e-6:
@@ -428,7 +450,9 @@ class Mission:
             if self.cfg.set_failsafe_hold:
                 res = link.set_param("COM_OBL_RC_ACT", 5, integer=True, tick=self._stream)
                 if res is not Result.SUCCESS:
-                    raise SafetyStop(f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})")
+                    raise SafetyStop(
+                        f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})"
+                    )
                 vals["COM_OBL_RC_ACT"] = 5.0
             act = int(vals["COM_OBL_RC_ACT"] or 0)
             self._event(
@@ -439,7 +463,7 @@ class Mission:
 
     def _platform_min_stamp(self) -> int:
         # the publisher stamps on period boundaries; the newest one is within a period
-        return self.platform_now_us() - int(round(self.cfg.platform_period_s * 1e6)) + 1
+        return self.platform_now_us() - round(self.cfg.platform_period_s * 1e6) + 1
 
     def _hover_builders(self, down: float | None = None) -> tuple[Any, Any]:
         assert self.frame is not None
@@ -492,7 +516,10 @@ class Mission:
             while time.monotonic() < budget:
                 for link in self.links:
                     link.poll()
-                if all(link.kin is not None and link.kin.t_boot_ms > self.last_cycle_ms for link in self.links):
+                if all(
+                    link.kin is not None and link.kin.t_boot_ms > self.last_cycle_ms
+                    for link in self.links
+                ):
                     break
                 wait_readable(list(self.links), 0.005)
             return 0.0
@@ -549,7 +576,8 @@ class Mission:
             age = self.telemetry_age(link)
             if age > self.cfg.telemetry_timeout_s:
                 raise SafetyStop(
-                    f"{link.name}: telemetry {age:.3f} s old (timeout {self.cfg.telemetry_timeout_s} s)"
+                    f"{link.name}: telemetry {age:.3f} s old "
+                    f"(timeout {self.cfg.telemetry_timeout_s} s)"
                 )
             assert link.kin is not None
             if not (np.all(np.isfinite(link.kin.pos)) and np.all(np.isfinite(link.kin.vel))):
@@ -591,7 +619,8 @@ class Mission:
         )
         ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
         still = all(
-            link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2 for link in self.links
+            link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
+            for link in self.links
         )
         if self.down_ref <= target_down and ok and still:
             self._goto("GUIDANCE", f"both at {-target_down:.1f} m")
@@ -622,7 +651,7 @@ class Mission:
             xa, xva, xb, xvb = ra.pos, ra.vel, rb.pos, rb.vel
             p_u, v_u = ref.p_u.copy(), ref.v_u.copy()
         if self.state == "GUIDANCE":
-            r, theta, r_dot, theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
+            r, theta, _r_dot, _theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
             rho = float(wrap(theta - case.theta_d))
             v_rel = float(np.hypot(*(xvp - v_u)))
             if r < cfg.r_terminal:
@@ -634,8 +663,23 @@ class Mission:
                 alpha = float(d.alpha)
                 self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
                 self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
-                self._record_rerun(t, pa, pb, pp, p_u, d.S1, d.S_los, d.S_xi, r, theta, d.rho,
-                                   d.e_xi, a_u, cmd.a_a, cmd.a_b)  # fmt: skip
+                self._record_rerun(
+                    t,
+                    pa,
+                    pb,
+                    pp,
+                    p_u,
+                    d.S1,
+                    d.S_los,
+                    d.S_xi,
+                    r,
+                    theta,
+                    d.rho,
+                    d.e_xi,
+                    a_u,
+                    cmd.a_a,
+                    cmd.a_b,
+                )
                 return
         # TERMINAL: track the platform, descend onto it
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
@@ -643,17 +687,30 @@ class Mission:
         length = float(np.hypot(*(xa - xb)))
         dv = xva - xvb
         omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
-        tc = terminal_command(
-            self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap)
-        )
+        tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
         deck = float(pp[2])
         self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * cfg.dt)
         v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
         self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
         r = float(np.hypot(*(xp - p_u)))
         theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
-        self._record_rerun(t, pa, pb, pp, p_u, math.nan, math.nan, tc.S_xi, r, theta,
-                           math.nan, tc.e_xi, tc.a_u, tc.a_a, tc.a_b)  # fmt: skip
+        self._record_rerun(
+            t,
+            pa,
+            pb,
+            pp,
+            p_u,
+            math.nan,
+            math.nan,
+            tc.S_xi,
+            r,
+            theta,
+            math.nan,
+            tc.e_xi,
+            tc.a_u,
+            tc.a_a,
+            tc.a_b,
+        )
         self.terminal_info["max_range_m"] = max(self.terminal_info.get("max_range_m", 0.0), r)
         height = min(deck - float(pa[2]), deck - float(pb[2]))
         on_ground = all(link.landed_state == ON_GROUND for link in self.links)
@@ -681,7 +738,7 @@ class Mission:
     ) -> None:
         """The terminal gate: judge the delivery (measured states; LOS from the guidance)."""
         case, cfg = self.case, self.cfg
-        xa, xva, xb, xvb, p_u, v_u = meas
+        xa, _xva, xb, _xvb, p_u, v_u = meas
         r, theta, r_dot, _ = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
         v_rel = float(np.hypot(*(xvp - v_u)))
         ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(xvp[1], xvp[0])
@@ -742,7 +799,7 @@ class Mission:
         v_down: float,
     ) -> None:
         assert self.frame is not None
-        f, case = self.frame, self.case
+        f, _case = self.frame, self.case
         if self.cfg.setpoint_mode == "accel":
             self._send_pair(
                 sp.accel_with_altitude(f, self.a.origin, a_a, down),
@@ -768,8 +825,9 @@ class Mission:
             err = ref.tracking_error(xa, xb)
             self.terminal_info["reanchors"] = self.terminal_info.get("reanchors", 0) + 1
             self._event(f"track reference re-anchored (tracking error {err:.2f} m)", "WARN")
-        self.reference = FormationReference.from_uavs(xa, xva, xb, xvb, case.link.L,
-                                                      case.link.sigma)  # fmt: skip
+        self.reference = FormationReference.from_uavs(
+            xa, xva, xb, xvb, case.link.L, case.link.sigma
+        )
         return self.reference
 
     def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
@@ -780,7 +838,9 @@ class Mission:
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
                 target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
-                link.send_setpoint(sp.position(self.frame, link.origin, target), link.last_t_boot_ms)
+                link.send_setpoint(
+                    sp.position(self.frame, link.origin, target), link.last_t_boot_ms
+                )
                 if self.now_ms() % 100 < 10:
                     link.send_command(400, (0.0,))
         if self.now_s() - self._land_started > 30.0:
@@ -788,32 +848,88 @@ class Mission:
 
     # ------------------------------------------------------------------ recording
 
-    def _record_guidance(self, t: float, xa: np.ndarray, xva: np.ndarray, xb: np.ndarray,
-                         xvb: np.ndarray, xp: np.ndarray, xvp: np.ndarray, p_u: np.ndarray,
-                         v_u: np.ndarray, d: Any) -> None:  # fmt: skip
+    def _record_guidance(
+        self,
+        t: float,
+        xa: np.ndarray,
+        xva: np.ndarray,
+        xb: np.ndarray,
+        xvb: np.ndarray,
+        xp: np.ndarray,
+        xvp: np.ndarray,
+        p_u: np.ndarray,
+        v_u: np.ndarray,
+        d: Any,
+    ) -> None:
         row = {
-            "t": t, "x_u": p_u[0], "y_u": p_u[1], "vx_u": v_u[0], "vy_u": v_u[1],
-            "x_a": xa[0], "y_a": xa[1], "vx_a": xva[0], "vy_a": xva[1], "x_b": xb[0],
-            "y_b": xb[1], "vx_b": xvb[0], "vy_b": xvb[1], "x_p": xp[0], "y_p": xp[1],
-            "vx_p": xvp[0], "vy_p": xvp[1], "link_m": float(np.hypot(*(xa - xb))),
-        }  # fmt: skip
+            "t": t,
+            "x_u": p_u[0],
+            "y_u": p_u[1],
+            "vx_u": v_u[0],
+            "vy_u": v_u[1],
+            "x_a": xa[0],
+            "y_a": xa[1],
+            "vx_a": xva[0],
+            "vy_a": xva[1],
+            "x_b": xb[0],
+            "y_b": xb[1],
+            "vx_b": xvb[0],
+            "vy_b": xvb[1],
+            "x_p": xp[0],
+            "y_p": xp[1],
+            "vx_p": xvp[0],
+            "vy_p": xvp[1],
+            "link_m": float(np.hypot(*(xa - xb))),
+        }
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
         dv = xva - xvb
         row["xi"] = xi
         row["omega"] = (math.cos(xi) * dv[1] - math.sin(xi) * dv[0]) / max(row["link_m"], 1e-9)
-        for k in ("r", "theta", "r_dot", "theta_dot", "rho", "S1", "S_los", "S_xi", "e_xi",
-                  "a_ux", "a_uy", "a_ux_cmd", "a_uy_cmd", "alpha", "lim_radial",
-                  "lim_tangential", "lim_speed", "lim_alpha", "lim_omega"):  # fmt: skip
+        for k in (
+            "r",
+            "theta",
+            "r_dot",
+            "theta_dot",
+            "rho",
+            "S1",
+            "S_los",
+            "S_xi",
+            "e_xi",
+            "a_ux",
+            "a_uy",
+            "a_ux_cmd",
+            "a_uy_cmd",
+            "alpha",
+            "lim_radial",
+            "lim_tangential",
+            "lim_speed",
+            "lim_alpha",
+            "lim_omega",
+        ):
             row[k] = float(getattr(d, k))
         row["a_ax"], row["a_ay"] = float(d.a_a[0]), float(d.a_a[1])
         row["a_bx"], row["a_by"] = float(d.a_b[0]), float(d.a_b[1])
         for k, v in row.items():
             self.series.setdefault(k, []).append(float(v))
 
-    def _record_rerun(self, t: float, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray,
-                      p_u: np.ndarray, s1: float, s_los: float, s_xi: float, r: float,
-                      theta: float, rho: float, e_xi: float, a_u: np.ndarray, a_a: np.ndarray,
-                      a_b: np.ndarray) -> None:  # fmt: skip
+    def _record_rerun(
+        self,
+        t: float,
+        pa: np.ndarray,
+        pb: np.ndarray,
+        pp: np.ndarray,
+        p_u: np.ndarray,
+        s1: float,
+        s_los: float,
+        s_xi: float,
+        r: float,
+        theta: float,
+        rho: float,
+        e_xi: float,
+        a_u: np.ndarray,
+        a_a: np.ndarray,
+        a_b: np.ndarray,
+    ) -> None:
         if self.rec is None:
             return
         u3 = np.array([p_u[0], p_u[1], 0.5 * (pa[2] + pb[2])])
@@ -822,11 +938,16 @@ class Mission:
             t,
             {"A": pa, "B": pb, "U": u3, "P": pp},
             {
-                "S1": float(s1), "S_los": float(s_los), "S_xi": float(s_xi), "r": r,
-                "theta_deg": math.degrees(theta), "rho_deg": math.degrees(float(rho)),
-                "e_xi_deg": math.degrees(float(e_xi)), "link_error_m": length - self.case.link.L,
+                "S1": float(s1),
+                "S_los": float(s_los),
+                "S_xi": float(s_xi),
+                "r": r,
+                "theta_deg": math.degrees(theta),
+                "rho_deg": math.degrees(float(rho)),
+                "e_xi_deg": math.degrees(float(e_xi)),
+                "link_error_m": length - self.case.link.L,
                 "alt_m": -float(u3[2]),
-            },  # fmt: skip
+            },
             {"a_U": a_u, "a_A": a_a, "a_B": a_b},
         )
 
@@ -837,10 +958,8 @@ class Mission:
         armed_before = any(link.armed for link in self.links)
         t_detect = self.now_s()
         for link in self.links:
-            try:
+            with contextlib.suppress(OSError):
                 link.send_setpoint(sp.hold(), link.last_t_boot_ms)
-            except OSError:
-                pass
         self.safety = {
             "reason": reason,
             "state": self.state,
@@ -860,12 +979,12 @@ class Mission:
             link.request_hold()
         last_req = time.monotonic()
         while time.monotonic() < deadline and not all(confirmed.values()):
-            try:
+            with contextlib.suppress(OSError):
                 self._stream()
-            except OSError:
-                pass
             for link in self.links:
-                confirmed[link.name] = link.mode is not None and link.mode[0] == 4 or not link.armed
+                confirmed[link.name] = (
+                    link.mode is not None and link.mode[0] == 4
+                ) or not link.armed
             if time.monotonic() - last_req > 0.5:
                 for link in self.links:
                     if not confirmed[link.name]:
@@ -876,7 +995,10 @@ class Mission:
         self.safety["hold_confirmed"] = confirmed
         self.safety["modes_after"] = {link.name: mode_name(link.mode) for link in self.links}
         self._event(
-            "hold: " + ", ".join(f"{k} {'confirmed' if v else 'NOT confirmed'}" for k, v in confirmed.items()),
+            "hold: "
+            + ", ".join(
+                f"{k} {'confirmed' if v else 'NOT confirmed'}" for k, v in confirmed.items()
+            ),
             "WARN",
         )
         self.state = "HOLD" if not fault else "ABORTED"

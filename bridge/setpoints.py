@@ -65,7 +65,9 @@ def hold() -> Setpoint:
     return Setpoint(MASK_VELOCITY)
 
 
-def position(frame: CommonFrame, origin: Geodetic, pos_ned: np.ndarray, v_down: float = 0.0) -> Setpoint:
+def position(
+    frame: CommonFrame, origin: Geodetic, pos_ned: np.ndarray, v_down: float = 0.0
+) -> Setpoint:
     """A position (common NED) with a vertical velocity feed-forward."""
     p = frame.to_local(origin, np.asarray(pos_ned, float))
     return Setpoint(MASK_POSITION_VEL, pos=p, vel=np.array([0.0, 0.0, v_down]))

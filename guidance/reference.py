@@ -63,8 +63,9 @@ class FormationReference:
     ) -> FormationReference:
         """Anchor at the measured UAVs (the nominal L, not the measured one, is kept)."""
         p_u, v_u, xi, omega, _ = equivalent_agent(p_a, v_a, p_b, v_b, sigma)
-        return cls(np.asarray(p_u, float), np.asarray(v_u, float), float(xi), float(omega), L,
-                   sigma)  # fmt: skip
+        return cls(
+            np.asarray(p_u, float), np.asarray(v_u, float), float(xi), float(omega), L, sigma
+        )
 
     def advance(self, a_u: np.ndarray, alpha: float, dt: float) -> None:
         """Exact double-integrator step for the held (a_U, alpha)."""

@@ -64,24 +64,42 @@ def fly_in_process(
     params = {"MPC_TILTMAX_AIR": 70.0, **(vehicle_params or {})}
     base = EmulatorConfig(
         vehicles=tuple(
-            VehicleConfig(response=response, params=params, bind_port=0, target_port=t,
-                          start_ned=(0.0, case.link.L * i, 0.0),
-                          origin=origins[i])
+            VehicleConfig(
+                response=response,
+                params=params,
+                bind_port=0,
+                target_port=t,
+                start_ned=(0.0, case.link.L * i, 0.0),
+                origin=origins[i],
+            )
             for i, t in enumerate((pa, pb))
-        ),  # fmt: skip
+        ),
         coupling=coupling,
         lockstep=True,
         lockstep_timeout_s=5.0 if airborne else 0.25,
         airborne=airborne,
     )
     emu_cfg = config_from_case(case, base, altitude_m=10.0)
-    links = (AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"), AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"))
+    links = (
+        AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
+        AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
+    )
     bridge_session = open_session([f"tcp/127.0.0.1:{zp}"], [])
     pub_session = open_session([], [f"tcp/127.0.0.1:{zp}"])
-    profile = Profile.from_case(case) if platform_origin is None else Profile.from_case(
-        case, origin=platform_origin)  # fmt: skip
-    pub = PlatformPublisher(pub_session, profile, "tandem/platform/state", 50.0, "tandem/clock",
-                            platform_fault, platform_fault_at_s)  # fmt: skip
+    profile = (
+        Profile.from_case(case)
+        if platform_origin is None
+        else Profile.from_case(case, origin=platform_origin)
+    )
+    _pub = PlatformPublisher(
+        pub_session,
+        profile,
+        "tandem/platform/state",
+        50.0,
+        "tandem/clock",
+        platform_fault,
+        platform_fault_at_s,
+    )
     feed = PlatformFeed(bridge_session)
     emu = Emulator(emu_cfg).start()
     record: dict[str, float] = {}
@@ -95,8 +113,12 @@ def fly_in_process(
                 time.sleep(0.002)
 
         threading.Thread(target=poll, daemon=True).start()
-    cfg = MissionConfig(case=case, lockstep=True, engage_airborne=airborne,
-                        **{"end": "hold", "altitude_m": 5.0, **mission})  # fmt: skip
+    cfg = MissionConfig(
+        case=case,
+        lockstep=True,
+        engage_airborne=airborne,
+        **{"end": "hold", "altitude_m": 5.0, **mission},
+    )
     try:
         m = Mission(cfg, *links, feed, out, None, SimClock(bridge_session), log=lambda s: None)
         outcome = m.run()

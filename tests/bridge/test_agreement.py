@@ -14,8 +14,18 @@ from bridge.cmd_pil import pil
 def test_pil_matches_simulation(tmp_path, scenario, case):
     # the smooth law: the paper law's bang-bang limit cycle turns float32 rounding on the
     # wire into a different chatter phase (|z3| up to the cycle's +-0.8 deg amplitude)
-    args = cli_args("pil", "--scenario", scenario, "--case", case, "--law", "smooth",
-                    "--out", str(tmp_path), "--no-figure")  # fmt: skip
+    args = cli_args(
+        "pil",
+        "--scenario",
+        scenario,
+        "--case",
+        case,
+        "--law",
+        "smooth",
+        "--out",
+        str(tmp_path),
+        "--no-figure",
+    )
     outcome, res = pil(args, tmp_path)
     assert outcome.delivered, outcome.reason
     z = res["discrepancy"]["max_abs"]

@@ -12,10 +12,22 @@ from rerun.chunk import RrdReader
 from bridge.cmd_demo import fly_emulated
 
 ENTITIES = {
-    "/world/A", "/world/B", "/world/U", "/world/P", "/world/link", "/series/S1",
-    "/series/S_los", "/series/S_xi", "/series/r", "/series/theta_deg", "/series/e_xi_deg",
-    "/series/a_U", "/series/a_A", "/series/a_B", "/events",
-}  # fmt: skip
+    "/world/A",
+    "/world/B",
+    "/world/U",
+    "/world/P",
+    "/world/link",
+    "/series/S1",
+    "/series/S_los",
+    "/series/S_xi",
+    "/series/r",
+    "/series/theta_deg",
+    "/series/e_xi_deg",
+    "/series/a_U",
+    "/series/a_A",
+    "/series/a_B",
+    "/events",
+}
 
 
 def _rows(path: Path) -> dict[str, int]:
@@ -45,7 +57,7 @@ def test_demo_delivers(tmp_path, scenario, case):
     # the recording: expected entities, one row per cycle for the per-cycle entities
     rrd = tmp_path / "engagement.rrd"
     rows = _rows(rrd)
-    assert ENTITIES <= set(rows)
+    assert set(rows) >= ENTITIES
     n = s["recorded_cycles"]
     assert n >= len(s["events"]) and n > 3000
     for e in ("/world/A", "/world/U", "/series/S1", "/series/r", "/series/a_A", "/world/link"):

@@ -53,8 +53,9 @@ def _mavsdk_path() -> tuple[float, tuple[int, int]]:
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
     try:
         assert sdk.add_any_connection(f"udpin://127.0.0.1:{port}").name == "SUCCESS"
-        _wait(lambda: sdk.system_count() == 1 and sdk.get_systems()[0].has_autopilot(), 10,
-              "system")  # fmt: skip
+        _wait(
+            lambda: sdk.system_count() == 1 and sdk.get_systems()[0].has_autopilot(), 10, "system"
+        )
         system = sdk.get_systems()[0]
         action, offboard = Action(system), Offboard(system)  # keep referenced (WIRE.md)
         _wait(lambda: emu.stats(0)["sent"].get(148, 0) > 0, 3, "AUTOPILOT_VERSION")
@@ -91,8 +92,12 @@ def _pymavlink_path() -> tuple[float, tuple[int, int]]:
         _wait(lambda: link.global_alt_m is not None, 5, "GLOBAL_POSITION_INT", link.poll)
         assert link.arm() is Result.SUCCESS
         assert link.takeoff(link.global_alt_m + 2.5) is Result.SUCCESS
-        _wait(lambda: emu.truth(0).mode == HOLD and not emu.truth(0).on_ground, 10, "airborne",
-              link.poll)  # fmt: skip
+        _wait(
+            lambda: emu.truth(0).mode == HOLD and not emu.truth(0).on_ground,
+            10,
+            "airborne",
+            link.poll,
+        )
         t_end = time.monotonic() + 0.5
         while time.monotonic() < t_end:  # stream before the switch, as PX4 wants
             link.poll()

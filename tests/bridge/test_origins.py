@@ -17,7 +17,9 @@ def test_different_origins(tmp_path):
     # its position about yet another origin
     o_b = Origin(DEFAULT_ORIGIN.lat_deg + 0.001, DEFAULT_ORIGIN.lon_deg + 0.0015, 495.0)
     o_p = Geodetic(DEFAULT_ORIGIN.lat_deg - 0.0008, DEFAULT_ORIGIN.lon_deg + 0.0004, 480.0)
-    world = CommonFrame(Geodetic(DEFAULT_ORIGIN.lat_deg, DEFAULT_ORIGIN.lon_deg, DEFAULT_ORIGIN.alt_m))
+    world = CommonFrame(
+        Geodetic(DEFAULT_ORIGIN.lat_deg, DEFAULT_ORIGIN.lon_deg, DEFAULT_ORIGIN.alt_m)
+    )
     # the platform sits at the paper's origin in the world: state it about o_p
     p_in_op = CommonFrame(o_p).from_local(world.origin, np.zeros(3))
     case_p = case  # the profile is built from the case; shift it into o_p's frame below
@@ -26,10 +28,10 @@ def test_different_origins(tmp_path):
     from guidance.scenarios import Initial
 
     ini = case.initial
-    case_p = replace(case, initial=Initial(ini.p_u, ini.v_u, ini.xi, ini.omega,
-                                           p_in_op[:2].copy(), ini.v_p))  # fmt: skip
-    fl = fly_in_process(case_p, tmp_path, origins=(None, o_b), platform_origin=o_p,
-                        t_max_s=2.0)  # fmt: skip
+    case_p = replace(
+        case, initial=Initial(ini.p_u, ini.v_u, ini.xi, ini.omega, p_in_op[:2].copy(), ini.v_p)
+    )
+    fl = fly_in_process(case_p, tmp_path, origins=(None, o_b), platform_origin=o_p, t_max_s=2.0)
     # the mission is judged against the true platform position: rebuild the truth case
     s = fl.outcome.summary
     series = np.load(tmp_path / "series.npz")

@@ -52,9 +52,16 @@ def test_projection_round_trip_and_frames():
 
 
 def _state(**kw) -> PlatformState:
-    base = dict(seq=7, stamp_us=123_456_789_012, clock=1, origin=O,
-                pos_ned=np.array([1.0, 2.0, -0.5]), vel_ned=np.array([0.1, 0.2, 0.0]),
-                acc_ned=np.array([0.01, 0.0, 0.0]), a_max=0.7)  # fmt: skip
+    base = dict(
+        seq=7,
+        stamp_us=123_456_789_012,
+        clock=1,
+        origin=O,
+        pos_ned=np.array([1.0, 2.0, -0.5]),
+        vel_ned=np.array([0.1, 0.2, 0.0]),
+        acc_ned=np.array([0.01, 0.0, 0.0]),
+        a_max=0.7,
+    )
     return PlatformState(**{**base, **kw})
 
 
@@ -72,7 +79,7 @@ def test_platform_message_round_trip_and_errors():
     with pytest.raises(PlatformMessageError, match="version"):
         decode(data[:4] + bytes([9]) + data[5:])
     bad_origin = data[:20] + struct.pack("<d", 123.0) + data[28:]
-    with pytest.raises(PlatformMessageError, match="origin.lat_deg"):
+    with pytest.raises(PlatformMessageError, match=r"origin\.lat_deg"):
         decode(bad_origin)
     nan = decode(_state(pos_ned=np.array([math.nan, 0.0, 0.0])).encode())
     assert math.isnan(nan.pos_ned[0])  # kept: the service must see it and hold
@@ -95,8 +102,9 @@ def test_zenoh_feed_and_clocked_publisher_over_loopback():
     try:
         feed = PlatformFeed(s_bridge)
         case = case_of(MANEUVERING, "M1")
-        PlatformPublisher(s_pub, Profile.from_case(case), "tandem/platform/state", 50.0,
-                          "tandem/clock")  # fmt: skip
+        PlatformPublisher(
+            s_pub, Profile.from_case(case), "tandem/platform/state", 50.0, "tandem/clock"
+        )
         clock = SimClock(s_bridge)
         deadline = time.monotonic() + 10
         while feed.latest is None and time.monotonic() < deadline:
@@ -149,10 +157,19 @@ def test_formation_reference_is_rigid_and_exact():
 def test_terminal_command_tracks_and_limits():
     case = case_of(MANEUVERING, "M1")
     plan = Plan.from_case(case)
-    tc = terminal_command(plan, np.zeros(2), np.zeros(2), math.radians(90), 0.0,
-                          np.array([100.0, 0.0]), np.zeros(2), np.zeros(2))  # fmt: skip
+    tc = terminal_command(
+        plan,
+        np.zeros(2),
+        np.zeros(2),
+        math.radians(90),
+        0.0,
+        np.array([100.0, 0.0]),
+        np.zeros(2),
+        np.zeros(2),
+    )
     assert np.hypot(*tc.a_u) == pytest.approx(plan.envelope.a_u_max)
     assert tc.a_u[0] > 0 and abs(tc.a_u[1]) < 1e-9
     with pytest.raises(ValueError, match="kp, kd"):
-        terminal_command(plan, np.zeros(2), np.zeros(2), 0.0, 0.0, np.ones(2), np.zeros(2),
-                         np.zeros(2), kp=0.0)  # fmt: skip
+        terminal_command(
+            plan, np.zeros(2), np.zeros(2), 0.0, 0.0, np.ones(2), np.zeros(2), np.zeros(2), kp=0.0
+        )
