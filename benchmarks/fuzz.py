@@ -1,0 +1,60 @@
+"""Full-scale fuzzing of the emulator's MAVLink receive path (`python -m benchmarks.fuzz`).
+
+    python -m benchmarks.fuzz [--frames 100000] [--seed 1] [--json out.json]
+
+Runs `benchmarks.fuzz_mavlink.run_fuzz`: the frames in-process (state compared around every
+one, tracemalloc over a window), then over UDP into a running emulator; prints the counts,
+the durations and every finding with the (seed, index) that reproduces it. Exit code 1 when
+anything was found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from benchmarks.fuzz_mavlink import run_fuzz
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.fuzz", description=__doc__)
+    p.add_argument("--frames", type=int, default=100_000, help="cases (default 100000)")
+    p.add_argument("--seed", type=int, default=1, help="case stream seed (default 1)")
+    p.add_argument("--traced", type=int, default=5000,
+                   help="cases per emulator run under tracemalloc (default 5000)")  # fmt: skip
+    p.add_argument("--no-udp", action="store_true", help="skip the UDP phase")
+    p.add_argument("--json", help="also write the report here")
+    args = p.parse_args(argv)
+    if args.frames < 10 or args.seed < 0 or args.traced < 0:
+        p.error("--frames must be >= 10, --seed and --traced >= 0")
+    t0 = time.perf_counter()
+    rep = run_fuzz(args.frames, args.seed, udp=not args.no_udp, traced=args.traced,
+                   progress=lambda s: print(f"fuzz: {s}", flush=True))  # fmt: skip
+    total = time.perf_counter() - t0
+    s = rep.summary()
+    s["seconds"]["total"] = round(total, 2)
+    s["seed"] = args.seed
+    print(f"fuzz: {s['frames']} frames, seed {args.seed}, {total:.1f} s "
+          f"(in-process {s['seconds'].get('in_process', 0):.1f} s, "
+          f"udp {s['seconds'].get('udp', 0):.1f} s)")  # fmt: skip
+    print("fuzz: by kind " + ", ".join(f"{k} {v}" for k, v in s["by_kind"].items()))
+    print(
+        f"fuzz: memory growth (tracemalloc) {s['memory_growth_bytes']} B, "
+        f"RSS {s['rss_growth_bytes'] / 1e6:.1f} MB"
+    )
+    print(f"fuzz: telemetry {s['telemetry_hz']} Hz under load ({s['telemetry_idle_hz']} Hz "
+          f"idle); a valid command answered after: {s['answers_after']}")  # fmt: skip
+    for f in s["findings"]:
+        print(f"FINDING seed={f['seed']} index={f['index']} kind={f['kind']} "
+              f"path={f['path']}: {f['what']}")  # fmt: skip
+    print(f"fuzz: {len(s['findings'])} finding(s)")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(s, fh, indent=1)
+    return 1 if s["findings"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
