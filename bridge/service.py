@@ -799,7 +799,18 @@ class Mission:
         v_down: float,
     ) -> None:
         assert self.frame is not None
-        f, _case = self.frame, self.case
+        f = self.frame
+        # the last word on limits before anything is sent: no UAV beyond a_max, U and the
+        # link inside their envelope (the guidance's speed limiter can ask more than a_max
+        # when a real vehicle's measured speed is already above the limit)
+        env, a_max = self.guidance.plan.envelope, self.case.limits.a_max
+        a_u, c_u = _clamp(a_u, env.a_u_max)
+        alpha_c = float(np.clip(alpha, -env.alpha_max, env.alpha_max))
+        a_a, c_a = _clamp(a_a, a_max)
+        a_b, c_b = _clamp(a_b, a_max)
+        if c_u or c_a or c_b or alpha_c != alpha:
+            self.terminal_info["clamped_cycles"] = self.terminal_info.get("clamped_cycles", 0) + 1
+        alpha = alpha_c
         if self.cfg.setpoint_mode == "accel":
             self._send_pair(
                 sp.accel_with_altitude(f, self.a.origin, a_a, down),
@@ -1056,6 +1067,15 @@ class Mission:
 
 class _EndHold(SafetyStop):
     """Not a fault: the mission ends in Hold because the user asked."""
+
+
+def _clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
+    """`a` scaled into the norm `limit`; and whether it had to be."""
+    a = np.asarray(a, dtype=float)
+    n = float(np.hypot(a[0], a[1]))
+    if n <= limit:
+        return a, False
+    return a * (limit / n), True
 
 
 def _timing_stats(timing: dict[str, list[float]]) -> dict[str, Any]:
