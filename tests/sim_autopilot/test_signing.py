@@ -383,3 +383,33 @@ def test_key_file_permissions_checked_on_the_file_not_the_name(tmp_path):
     os.symlink(target, link)
     with pytest.raises(KeyFileError, match="0644"):
         load_key(link)
+
+
+def test_one_mavlink_object_signs_and_passes_frames_up_for_check():
+    """The bridge's shape: one pymavlink object sends and parses (as mavutil does)."""
+    sent: list[bytes] = []
+
+    class Sink:
+        def write(self, buf: bytes) -> None:
+            sent.append(bytes(buf))
+
+    link = LinkSigning(KEY, SigningPolicy(require=True))
+    mav = mavlink.MAVLink(Sink(), srcSystem=245, srcComponent=190)
+    mav.robust_parsing = True
+    link.sign_outgoing(mav, link_id=3)
+    for _ in range(3):
+        link.before_send(mav)
+        mav.heartbeat_send(6, 8, 0, 0, 0)
+    assert all(f[2] & M.MAVLINK_IFLAG_SIGNED and f[-13] == 3 for f in sent)
+    assert [LinkSigning(KEY).check(f) for f in sent] == [Verdict.SIGNED] * 3
+    plain = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    unsigned = plain.heartbeat_encode(2, 12, 0, 0, 0).pack(plain)
+    other = LinkSigning(OTHER_KEY)
+    forged_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    other.sign_outgoing(forged_mav)
+    forged = forged_mav.heartbeat_encode(2, 12, 0, 0, 0).pack(forged_mav)
+    for frame, verdict in ((unsigned, Verdict.UNSIGNED), (forged, Verdict.BAD_SIGNATURE)):
+        (msg,) = mav.parse_buffer(frame)  # pymavlink hands it up instead of dropping it ...
+        assert msg.get_type() == "HEARTBEAT"
+        assert link.check(msg.get_msgbuf()) is verdict  # ... and the check refuses it
+    assert link.counters.refused == 2
