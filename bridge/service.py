@@ -208,6 +208,7 @@ class Mission:
         self.params_read: dict[str, float | None] = {}
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
+        self._lockstep_missed = False
         for link in self.links:
             link.on_message = self._telemetry
 
@@ -512,14 +513,20 @@ class Mission:
     def _wait_cycle(self, deadline: float) -> float:
         """Block until the next cycle; returns the scheduling jitter (s)."""
         if self.cfg.lockstep:
-            budget = time.monotonic() + 0.1
-            while time.monotonic() < budget:
+            # both vehicles' states of the same step (the handshake); longer than the
+            # emulator's own stall timeout, short again once a vehicle has gone quiet
+            budget = time.monotonic() + (0.02 if self._lockstep_missed else 0.5)
+            while True:
                 for link in self.links:
                     link.poll()
                 if all(
                     link.kin is not None and link.kin.t_boot_ms > self.last_cycle_ms
                     for link in self.links
                 ):
+                    self._lockstep_missed = False
+                    break
+                if time.monotonic() >= budget:
+                    self._lockstep_missed = True
                     break
                 wait_readable(list(self.links), 0.005)
             return 0.0
