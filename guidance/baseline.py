@@ -52,10 +52,10 @@ class BaselineGains:
     Defaults: the tuned gains of `scenarios/baseline-gains.toml`.
     """
 
-    c1: float = 0.5
-    c2: float = 0.5
-    k1: float = 0.2
-    q1: float = 2.0
+    c1: float = 0.8
+    c2: float = 1.0
+    k1: float = 1.0
+    q1: float = 8.0
     k2: float = 0.2
     q2: float = 1.0
 
