@@ -127,7 +127,9 @@ def limit_speed(
     """Keep |v| <= v_limit over one held step (SPEC section 5).
 
     If the step would take |v| beyond the limit, the excess of the acceleration component
-    along v is removed, then the new velocity's norm is clipped. Returns the applied
+    along v is removed, then the new velocity's norm is clipped. A velocity that is already
+    beyond the limit (measured on a real vehicle) is not allowed to grow, and is brought back
+    only by the commanded acceleration, so |applied| <= |commanded| always. Returns the applied
     acceleration, the new velocity and whether the limit acted: (ax, ay, vx1, vy1, active).
     """
     xp = ops(vx, vy, ax, ay)
@@ -142,8 +144,11 @@ def limit_speed(
     vx1 = vx + ax1 * dt
     vy1 = vy + ay1 * dt
     s1 = xp.hypot(vx1, vy1)
-    over = s1 > v_limit
-    k = xp.where(over, v_limit / xp.maximum(s1, 1e-300), 1.0)
+    # a velocity already beyond the limit (a real vehicle) may not grow, but is not forced back
+    # in one step: the applied acceleration never exceeds the commanded one
+    cap = xp.maximum(speed, v_limit)
+    over = s1 > cap
+    k = xp.where(over, cap / xp.maximum(s1, 1e-300), 1.0)
     vx1, vy1 = vx1 * k, vy1 * k
     active = over | (excess > 0.0)
     ax_out = xp.where(active, (vx1 - vx) / dt, ax)

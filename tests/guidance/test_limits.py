@@ -69,6 +69,12 @@ def test_speed_limit() -> None:
     assert np.all(np.hypot(ax1, ay1) <= np.hypot(ax, ay) + 1e-9)  # never adds acceleration
     free = ~active
     np.testing.assert_array_equal(ax1[free], ax[free])
+    # a measured velocity already beyond the limit: not forced back in one step, never grows
+    fast = np.full(n, 30.0)
+    ax2, ay2, vx2, vy2, _ = limit_speed(fast, 0 * fast, ax, ay, 23.9, 0.01)
+    assert np.all(np.hypot(ax2, ay2) <= np.hypot(ax, ay) + 1e-9)
+    assert np.all(np.hypot(vx2, vy2) <= 30.0 + 1e-9)
+    assert np.all(np.hypot(vx2, vy2) >= 30.0 - 20 * np.sqrt(2) * 0.01 - 1e-9)
     w1 = limit_rate(np.array([1.0, -1.0, 0.0]), np.array([10.0, -10.0, 1.0]), 1.05, 0.01)
     np.testing.assert_allclose(w1[1], [1.05, -1.05, 0.01])
     np.testing.assert_array_equal(w1[2], [True, True, False])
