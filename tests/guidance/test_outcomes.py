@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from guidance.engagement import wrap
-from guidance.sim import SimResult
+from guidance.scenarios import load_scenario
+from guidance.sim import SimResult, simulate_batch
 
 Runs = dict[tuple[str, str], list[SimResult]]
 
@@ -107,3 +110,16 @@ def test_maneuvering_bound_corrected_for_the_disturbance(runs: Runs) -> None:
         assert b["T_r_prime"] > b["T_r_prime_printed"]  # the disturbance lengthens it
         assert res.summary["t_land_s"] < b["T_r_prime"]
         assert 0.0 < b["K4_validity_radius_m"] < 0.2
+
+
+@pytest.mark.parametrize("name", ["px4-stationary", "px4-maneuvering"])
+def test_stock_px4_limit_scenarios_land_softly(name: str) -> None:
+    """The shipped scenarios for stock PX4 limits (12 m/s, 5 m/s^2) meet SPEC's tolerances."""
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml")
+    for res in simulate_batch(list(sc.cases)):
+        s = res.summary
+        assert s["landed"] and s["soft"], s["case"]
+        assert abs(s["landing_angle_error_deg"]) < 1.0, s["case"]
+        assert abs(s["link_error_deg"]) < 1.0, s["case"]
+        assert max(max(s["peak_accel_mps2"][w]) for w in ("A", "B")) <= 5.0 + 1e-9
+        assert max(s["peak_speed_mps"][w] for w in ("A", "B")) <= 12.0 + 1e-9
