@@ -6,6 +6,7 @@ in this process flying the whole mission from the ground (take-off, guidance, de
 the platform, disarm). Flies the paper's stationary case theta_L = -90 deg, then with
 --moving the maneuvering case M1. Prints the landing report and the .rrd path of each;
 exits 1 unless every payload was delivered. Stops everything it started, also on Ctrl-C.
+`--signing-key FILE` signs both ways: the emulator gets the key with `--require-signing`.
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
 are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
@@ -19,7 +20,14 @@ import sys
 import time
 from pathlib import Path
 
-from bridge.cmd_fly import add_mission_arguments, fly, load_case, mission_config, report
+from bridge.cmd_fly import (
+    add_mission_arguments,
+    fly,
+    load_case,
+    mission_config,
+    report,
+    signing_from_args,
+)
 from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.procs import free_port, start_emulator, start_platform
@@ -60,6 +68,9 @@ def fly_emulated(
     case = load_case(scenario, case_name, args.law)
     lockstep = not getattr(args, "realtime", False)
     cfg = mission_config(args, case, lockstep=lockstep, engage_airborne=engage_airborne)
+    key, require = signing_from_args(args)
+    if key is not None:  # the emulator signs too and refuses what is not signed
+        emulator_extra = (*emulator_extra, "--signing-key", args.signing_key, "--require-signing")
     pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
     # bind our sockets first: the emulator's first heartbeat must find them
     links = (
@@ -97,6 +108,8 @@ def fly_emulated(
             rrd=not args.no_rrd,
             spawn=args.spawn,
             viewer=args.connect,
+            signing_key=key,
+            require_signed=require,
         )
     finally:
         for h in reversed(helpers):
@@ -105,8 +118,9 @@ def fly_emulated(
 
 def run(args: argparse.Namespace) -> int:
     try:
+        signing_from_args(args)
         root = run_dir(args.out, args.force)
-    except OutputExistsError as exc:
+    except (OutputExistsError, ValueError) as exc:
         print(f"tandem demo: {exc}", file=sys.stderr)
         return 2
     flights = [STATIONARY] + ([MOVING] if args.moving else [])

@@ -5,6 +5,10 @@ Defaults follow PX4 SITL: vehicle A on udpin:127.0.0.1:14540, B on udpin:127.0.0
 process listening on tcp/127.0.0.1:7447 in peer mode (publishers connect to it; give
 --zenoh-connect for a router or a listening publisher). Writes runs/<id>/ (summary.json,
 telemetry.jsonl, series.npz, engagement.rrd) and prints the landing report.
+
+`--signing-key FILE` signs everything sent (MAVLink 2); `--require-signed-telemetry` also
+drops telemetry without a valid signature (counted in summary.json `signing`; the stale
+telemetry then ends in the normal safety hold). The key is never logged or recorded.
 """
 
 from __future__ import annotations
@@ -60,6 +64,16 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles",
     )
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex chars, mode 0600): sign all we send",
+    )
+    p.add_argument(
+        "--require-signed-telemetry",
+        action="store_true",
+        help="with --signing-key: drop (and count) telemetry without a valid signature",
+    )
     p.add_argument("--out", help="output directory (default runs/<timestamp>)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--no-rrd", action="store_true", help="do not write engagement.rrd")
@@ -88,6 +102,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 def load_case(scenario: str, name: str, law: str | None) -> Case:
     case = load_scenario(scenario).case(name)
     return case.with_law(law) if law else case
+
+
+def signing_from_args(args: argparse.Namespace) -> tuple[bytes | None, bool]:
+    """(key or None, require signed telemetry); ValueError names the option."""
+    from sim_autopilot.signing import load_key
+
+    path = getattr(args, "signing_key", None)
+    require = bool(getattr(args, "require_signed_telemetry", False))
+    if path is None:
+        if require:
+            raise ValueError("--require-signed-telemetry: needs --signing-key FILE")
+        return None, False
+    try:
+        return load_key(path), require
+    except ValueError as exc:
+        raise ValueError(f"--signing-key: {exc}") from None
 
 
 def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> MissionConfig:
@@ -124,9 +154,17 @@ def fly(
     viewer: str | None = None,
     links: tuple[AutopilotLink, AutopilotLink] | None = None,
     log: Any = print,
+    signing_key: bytes | None = None,
+    require_signed: bool = False,
 ) -> Outcome:
-    """Open the links, the Zenoh session and the recorder; run one mission; close all."""
+    """Open the links, the Zenoh session and the recorder; run one mission; close all.
+
+    With `signing_key` both links sign all they send (link ids 0 and 1) and, with
+    `require_signed`, drop telemetry that is not validly signed."""
     link_a, link_b = links or (AutopilotLink(url_a, "A"), AutopilotLink(url_b, "B"))
+    if signing_key is not None:
+        for i, link in enumerate((link_a, link_b)):
+            link.enable_signing(signing_key, require_signed, link_id=i)
     session = open_session(listen, connect)
     feed = PlatformFeed(session, key)
     clock = SimClock(session) if cfg.lockstep else None
@@ -201,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         case = load_case(args.scenario, args.case, args.law)
         cfg = mission_config(args, case)
+        key, require = signing_from_args(args)
         out = run_dir(args.out, args.force)
     except (ScenarioError, ValueError, OutputExistsError) as exc:
         print(f"tandem fly: {exc}", file=sys.stderr)
@@ -217,6 +256,8 @@ def run(args: argparse.Namespace) -> int:
         rrd=not args.no_rrd,
         spawn=args.spawn,
         viewer=args.connect,
+        signing_key=key,
+        require_signed=require,
     )
     print(report(outcome, out))
     return 0 if outcome.delivered else 1

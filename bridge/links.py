@@ -9,6 +9,13 @@ setpoint streaming) while they wait, so a vehicle is never left without setpoint
 
 Telemetry is stamped twice: the vehicle's `time_boot_ms` (the clock that matters for
 lockstep and for durations, WIRE.md) and the local monotonic arrival time.
+
+MAVLink 2 signing (`enable_signing`, `sim_autopilot.signing`): everything sent is signed;
+every received frame is checked by `LinkSigning.check` before anything looks at it. With
+`require` a frame without a valid, fresh signature is dropped (counted in
+`signing.counters`, never used: the telemetry goes stale and the safety layer holds);
+without it, it is used but counted, so a vehicle signing with another key is detected
+(`signing_problem`). The key lives only in the `LinkSigning` and pymavlink objects.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ import contextlib
 from pymavlink import mavutil
 
 from bridge.frames import Geodetic, origin_from_home
+from sim_autopilot.signing import LinkSigning, SigningPolicy, Verdict, frame_info
 
 mavutil.set_dialect("common")
 mavlink = mavutil.mavlink
@@ -166,6 +174,41 @@ class AutopilotLink:
         self._last_hb_sent = -1.0
         self.rx_count = 0
         self.bad_count = 0
+        self.signing: LinkSigning | None = None
+        self.sig_invalid = 0  # frames whose signature did not verify
+
+    # ------------------------------------------------------------------ signing
+
+    def enable_signing(self, key: bytes, require: bool = False, link_id: int = 0) -> None:
+        """Sign everything sent from now on; with `require` drop telemetry frames that are
+        not validly signed (PX4's unsigned-ok radio messages excepted)."""
+        self.signing = LinkSigning(key, SigningPolicy(require=require))
+        self.signing.sign_outgoing(self.conn.mav, link_id)
+
+    def signing_counts(self) -> dict[str, int] | None:
+        return None if self.signing is None else self.signing.counters.as_dict()
+
+    def signing_problem(self) -> str | None:
+        """Why signing fails on this link, from what was received (None when fine)."""
+        if self.signing is None or self.signing.counters.accepted_signed > 0:
+            return None
+        if self.sig_invalid > 0:
+            return (
+                f"{self.name}: {self.sig_invalid} frame(s) signed with another key "
+                f"(check --signing-key: the vehicle drops what we send)"
+            )
+        if self.signing.policy.require and self.signing.counters.refused_unsigned > 0:
+            return (
+                f"{self.name}: {self.signing.counters.refused_unsigned} unsigned frame(s) "
+                f"refused (--require-signed-telemetry, but the vehicle does not sign)"
+            )
+        return None
+
+    def _tx(self) -> Any:
+        """The pymavlink object to send with (its signing clock brought up to date)."""
+        if self.signing is not None:
+            self.signing.before_send(self.conn.mav)
+        return self.conn.mav
 
     # ------------------------------------------------------------------ receive
 
@@ -184,8 +227,26 @@ class AutopilotLink:
             if msg is None:
                 break
             n += 1
+            if self.signing is not None and not self._signed_ok(msg):
+                continue
             self._take(msg)
         return n
+
+    def _signed_ok(self, msg: Any) -> bool:
+        """The signing verdict on one received message (BAD_DATA is not judged)."""
+        if msg.get_type() == "BAD_DATA":
+            return True
+        assert self.signing is not None
+        try:
+            buf = msg.get_msgbuf()
+        except Exception:
+            return False
+        verdict = self.signing.check(bytes(buf))
+        if verdict is not Verdict.SIGNED:
+            info = frame_info(buf)
+            if info is not None and info.signed:
+                self.sig_invalid += 1  # a signature that does not verify (key, replay)
+        return verdict.accepted
 
     def _take(self, msg: Any) -> None:
         mtype = msg.get_type()
@@ -274,7 +335,7 @@ class AutopilotLink:
         now = time.monotonic() if now is None else now
         if now - self._last_hb_sent >= 1.0:
             self._last_hb_sent = now
-            self.conn.mav.heartbeat_send(
+            self._tx().heartbeat_send(
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
             )
 
@@ -283,7 +344,7 @@ class AutopilotLink:
         if self.sysid is None or not sp.is_finite():
             return False
         p, v, a = sp.pos, sp.vel, sp.acc
-        self.conn.mav.set_position_target_local_ned_send(
+        self._tx().set_position_target_local_ned_send(
             int(t_boot_ms) & 0xFFFFFFFF,
             self.sysid,
             1,
@@ -305,7 +366,7 @@ class AutopilotLink:
 
     def send_command(self, command: int, params: tuple[float, ...], confirmation: int = 0) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.conn.mav.command_long_send(self.sysid or 0, 1, command, confirmation, *p)
+        self._tx().command_long_send(self.sysid or 0, 1, command, confirmation, *p)
 
     # ------------------------------------------------------------------ verbs
 
@@ -403,7 +464,7 @@ class AutopilotLink:
             return None
         self._params.pop(name, None)
         for _ in range(3):
-            self.conn.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
+            self._tx().param_request_read_send(self.sysid, 1, name.encode(), -1)
             if self._wait(lambda: name in self._params, timeout / 3, tick):
                 return self._params[name]
         return None
@@ -426,7 +487,7 @@ class AutopilotLink:
             wire, ptype = float(value), mavlink.MAV_PARAM_TYPE_REAL32
         self._params.pop(name, None)
         for _ in range(3):
-            self.conn.mav.param_set_send(self.sysid, 1, name.encode(), wire, ptype)
+            self._tx().param_set_send(self.sysid, 1, name.encode(), wire, ptype)
             if self._wait(lambda: name in self._params, timeout / 3, tick):
                 ok = abs(self._params[name] - value) <= 1e-6 * max(1.0, abs(value))
                 return Result.SUCCESS if ok else Result.DENIED

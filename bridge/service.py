@@ -325,11 +325,16 @@ class Mission:
         for link in self.links:
             res = link.wait_heartbeat(self.cfg.connect_timeout_s, tick=self._check_signal)
             if res is not Result.SUCCESS:
-                raise SafetyStop(f"{link.name}: no heartbeat within {self.cfg.connect_timeout_s} s")
+                raise SafetyStop(
+                    f"{link.name}: no heartbeat within {self.cfg.connect_timeout_s} s" + _why(link)
+                )
             hb = link.heartbeat
             assert hb is not None
             if hb.autopilot != 12:
                 raise SafetyStop(f"{link.name}: autopilot {hb.autopilot} is not PX4 (12)")
+            problem = link.signing_problem()
+            if problem is not None:  # before anything is sent that the vehicle would drop
+                raise SafetyStop(f"signing: {problem}")
             self._event(f"{link.name}: system {link.sysid}, mode {mode_name(hb.mode)}")
         for link in self.links:
             if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
@@ -339,7 +344,7 @@ class Mission:
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
             ):
-                raise SafetyStop(f"{link.name}: no GPS_GLOBAL_ORIGIN or HOME_POSITION")
+                raise SafetyStop(f"{link.name}: no GPS_GLOBAL_ORIGIN or HOME_POSITION" + _why(link))
             o = link.origin
             assert o is not None
             self._event(
@@ -489,12 +494,12 @@ class Mission:
         for link in self.links:
             res = link.set_mode(OFFBOARD, tick=self._stream)
             if res is not Result.SUCCESS:
-                raise SafetyStop(f"{link.name}: OFFBOARD refused ({res.value})")
+                raise SafetyStop(f"{link.name}: OFFBOARD refused ({res.value})" + _why(link))
         self._event("both in OFFBOARD")
         for link in self.links:
             res = link.arm(tick=self._stream)
             if res is not Result.SUCCESS:
-                raise SafetyStop(f"{link.name}: arming refused ({res.value})")
+                raise SafetyStop(f"{link.name}: arming refused ({res.value})" + _why(link))
         self._goto("TAKEOFF", "both armed")
 
     def _engage_airborne(self) -> None:
@@ -584,7 +589,7 @@ class Mission:
             if age > self.cfg.telemetry_timeout_s:
                 raise SafetyStop(
                     f"{link.name}: telemetry {age:.3f} s old "
-                    f"(timeout {self.cfg.telemetry_timeout_s} s)"
+                    f"(timeout {self.cfg.telemetry_timeout_s} s)" + _why(link)
                 )
             assert link.kin is not None
             if not (np.all(np.isfinite(link.kin.pos)) and np.all(np.isfinite(link.kin.vel))):
@@ -1059,6 +1064,8 @@ class Mission:
                 "timing": _timing_stats(self.timing),
                 "recorded_cycles": self.rec.cycles if self.rec is not None else 0,
                 "vehicle_params": self.params_read,
+                "signing": {link.name: link.signing_counts() for link in self.links},
+                "rx_dropped": {link.name: link.bad_count for link in self.links},
                 "events": self.events,
             }
         )
@@ -1070,6 +1077,18 @@ class Mission:
         if self.rec is not None:
             self.rec.close()
         return summary
+
+
+def _why(link: AutopilotLink) -> str:
+    """The signing refusals behind a link failure, when there are any."""
+    c = link.signing_counts()
+    if c is None:
+        return ""
+    problem = link.signing_problem()
+    refused = c["refused_unsigned"] + c["refused_bad_signature"] + c["refused_replay"]
+    if problem is None and refused == 0:
+        return ""
+    return f" [signing: {problem or ''}{'; ' if problem else ''}{refused} frame(s) refused: {c}]"
 
 
 class _EndHold(SafetyStop):
