@@ -1,0 +1,10 @@
+"""Entry point of `python -m benchmarks` (see `benchmarks.suite`)."""
+
+from __future__ import annotations
+
+import sys
+
+from benchmarks.suite import main
+
+if __name__ == "__main__":
+    sys.exit(main())
