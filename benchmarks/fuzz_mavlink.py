@@ -33,7 +33,6 @@ Two paths (`run_fuzz`):
 from __future__ import annotations
 
 import contextlib
-import copy
 import gc
 import math
 import os
@@ -308,26 +307,8 @@ def oracle_collision(case: Case) -> bool:
 
 
 def vehicle_state(emu: Emulator, i: int, schedule: bool = True) -> str:
-    """Everything a frame could change on vehicle i, as a NaN-safe comparable string; with
-    schedule False without the stream due times (they advance as time passes).
-    (Uses the emulator's internals; see the report for the public hook wanted.)"""
-    node, ep = emu.nodes[i], emu.endpoints[i]
-    c = node.commander
-    cmd = {k: v for k, v in vars(c).items() if k != "params"}
-    return repr(
-        (
-            sorted(copy.deepcopy(cmd).items()),
-            sorted(node.params.snapshot().items()),
-            node.got_setpoint,
-            node.home_global,
-            sorted(ep.interval_us.items()),
-            sorted(ep.next_due_us.items()) if schedule else None,
-            ep.released,
-            ep.muted,
-            ep.deaf,
-            ep.pending_acks,
-        )
-    )
+    """Everything a frame could change on vehicle i (`Emulator.state_digest`)."""
+    return emu.state_digest(i, schedule)
 
 
 @dataclass
@@ -350,8 +331,8 @@ class FuzzReport:
     memory_growth_bytes: list[int] = field(default_factory=list)  # tracemalloc, per window
     rss_growth_bytes: int = 0  # whole run, after the cases were generated
     memory_samples: list[int] = field(default_factory=list)
-    telemetry_hz: float = 0.0  # LOCAL_POSITION_NED received during the UDP flood
-    telemetry_idle_hz: float = 0.0  # ... and just before it
+    telemetry_hz: float = 0.0  # LOCAL_POSITION_NED received during the UDP flood bursts
+    telemetry_idle_hz: float = 0.0  # ... and in the idle windows interleaved with them
     udp_handled: int = 0
     answers_after: bool | None = None  # a valid command answered after the UDP flood
 
@@ -383,10 +364,10 @@ def inject(emu: Emulator, case: Case, report: FuzzReport) -> None:
     """One case through vehicle 0's receive path under the emulator's lock; the state is
     compared around it when it must be rejected."""
     judged = case.must_reject and not oracle_collision(case)
-    with emu._lock:  # the hook this needs (see the report): no step can run in between
+    with emu.paused():  # no step between the digests and the datagram
         before = vehicle_state(emu, 0) if judged else ""
         try:
-            emu.endpoints[0].datagram(case.data, FROM, emu.t_us)
+            emu.inject(0, case.data, FROM)
         except Exception as exc:
             report.findings.append(
                 Finding(case.seed, case.index, case.kind, "in-process", repr(exc))
@@ -437,9 +418,15 @@ def rss_bytes() -> int:
 
 
 def run_udp(
-    cases: list[Case], report: FuzzReport, pace_every: int = 50, pace_s: float = 0.01
+    cases: list[Case],
+    report: FuzzReport,
+    pace_every: int = 50,
+    pace_s: float = 0.01,
+    chunks: int = 8,
+    idle_window_s: float = 0.15,
 ) -> None:
-    """The same cases over UDP into a running (real-time) emulator."""
+    """The same cases over UDP into a running (real-time) emulator, in `chunks` bursts
+    each preceded by an idle window (telemetry counted in both)."""
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(0.05)
@@ -466,30 +453,38 @@ def run_udp(
     th.start()
     try:
         time.sleep(0.1)
-        lpn[0] = 0
-        time.sleep(0.5)
-        report.telemetry_idle_hz = lpn[0] / 0.5
         judged = [c for c in cases if c.must_reject and not oracle_collision(c)]
-        with emu._lock:
-            before = vehicle_state(emu, 0, schedule=False)
+        before = vehicle_state(emu, 0, schedule=False)
         st0 = emu.stats(0)
         dest = ("127.0.0.1", emu.ports[0])
-        t0 = time.perf_counter()
-        lpn[0] = 0
-        for k, case in enumerate(judged):
-            tx.sendto(case.data, dest)
-            if k % pace_every == pace_every - 1:
-                time.sleep(pace_s)  # stay below the socket buffer: every datagram is handled
+        # idle and flood windows interleaved, so a load spike on the machine hits both
+        # rates alike: the ratio measures what the flood costs, not what the machine did
+        idle_n = idle_s = flood_n = flood_s = 0.0
+        chunks = max(1, min(chunks, len(judged)))
+        per = -(-len(judged) // chunks)
+        for c0 in range(0, len(judged), per):
+            lpn[0] = 0
+            t_idle = time.perf_counter()
+            time.sleep(idle_window_s)
+            idle_n += lpn[0]
+            idle_s += time.perf_counter() - t_idle
+            lpn[0] = 0
+            t0 = time.perf_counter()
+            for k, case in enumerate(judged[c0 : c0 + per]):
+                tx.sendto(case.data, dest)
+                if k % pace_every == pace_every - 1:
+                    time.sleep(pace_s)  # below the socket buffer: every datagram is handled
+            flood_n += lpn[0]
+            flood_s += time.perf_counter() - t0
         time.sleep(0.2)
-        wall = time.perf_counter() - t0
-        report.seconds["udp"] = report.seconds.get("udp", 0.0) + wall
-        report.telemetry_hz = lpn[0] / wall
+        report.seconds["udp"] = report.seconds.get("udp", 0.0) + flood_s
+        report.telemetry_hz = flood_n / max(flood_s, 1e-9)
+        report.telemetry_idle_hz = idle_n / max(idle_s, 1e-9)
         st1 = emu.stats(0)
         report.udp_handled += (st1["received"] + st1["rejected"]) - (
             st0["received"] + st0["rejected"]
         )
-        with emu._lock:
-            after = vehicle_state(emu, 0, schedule=False)
+        after = vehicle_state(emu, 0, schedule=False)
         if emu.errors:
             report.findings.append(Finding(-1, -1, "udp", "udp", emu.errors[0][-500:]))
         if not emu.running:

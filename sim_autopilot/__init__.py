@@ -33,6 +33,10 @@ Fault injection (thread-safe, take effect at the next step):
     emu.set_disturbance(i, (an, ae, ad))    # external acceleration on it [m/s^2]
     emu.set_ready(i, False)                 # pre-arm checks fail: ARM refused unless forced
 
+Receive-path hooks (fuzzing, tests): ``emu.inject(i, datagram)`` hands one datagram to
+vehicle i's receive path now; ``emu.state_digest(i)`` is a comparable string of everything
+a frame could change on it; ``with emu.paused():`` keeps the world still around both.
+
 MAVLink 2 signing (`sim_autopilot.signing`, PX4's MAV_SIGN_CFG semantics):
     key = load_key("tandem.key")            # 32 raw bytes or 64 hex chars, mode 0600
     EmulatorConfig(..., signing_key=key, require_signing=True)  # --signing-key/--require-signing

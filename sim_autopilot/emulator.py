@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import logging
 import math
 import select
@@ -9,6 +11,7 @@ import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -408,6 +411,42 @@ class Emulator:
                 "stalls": self._clock.stalls,
                 "signing": None if ep.signing is None else ep.signing.counters.as_dict(),
             }
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[Emulator]:
+        """No step runs and nothing is received inside the block (the lock is re-entrant:
+        `inject`, `state_digest`, `truth` work inside)."""
+        with self._lock:
+            yield self
+
+    def inject(self, i: int, data: bytes, addr: tuple[str, int] = ("127.0.0.1", 45454)) -> None:
+        """Hand one datagram to vehicle i's receive path now, as if it had arrived from
+        `addr` (fuzzing, tests); no step runs while it is handled. Exceptions propagate."""
+        with self._lock:
+            self.endpoints[i].datagram(data, addr, self.t_us)
+
+    def state_digest(self, i: int, schedule: bool = True) -> str:
+        """Everything a received frame could change on vehicle i (commander, parameters,
+        home, stream intervals and due times, proof of life, lockstep release, faults,
+        pending acks) as a NaN-safe comparable string; `schedule=False` leaves out the
+        stream due times (they move as time passes)."""
+        with self._lock:
+            node, ep = self.nodes[i], self.endpoints[i]
+            cmd = {k: v for k, v in vars(node.commander).items() if k != "params"}
+            return repr(
+                (
+                    sorted(copy.deepcopy(cmd).items()),
+                    sorted(node.params.snapshot().items()),
+                    node.got_setpoint,
+                    node.home_global,
+                    sorted(ep.interval_us.items()),
+                    sorted(ep.next_due_us.items()) if schedule else None,
+                    ep.released,
+                    ep.muted,
+                    ep.deaf,
+                    ep.pending_acks,
+                )
+            )
 
     def wait_until(self, predicate: Any, timeout_s: float, poll_s: float = 0.01) -> bool:
         """Poll predicate(self) until true or timeout (wall clock)."""
