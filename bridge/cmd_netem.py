@@ -51,6 +51,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
     add_relay_arguments(p)
+    w = p.add_argument_group("tolerance sweep (bridge/sweep.py; no --listen/--upstream)")
+    w.add_argument("--sweep", action="store_true",
+                   help="fly the stationary and M1 missions over the loss x jitter x "
+                   "dup+reorder grid; writes sweep.md, sweep.png, sweep.json")  # fmt: skip
+    w.add_argument("--sweep-fast", action="store_true", help="only the 2-cell fast grid")
+    w.add_argument("--sweep-out", default="runs/sweep", help="output directory")
+    w.add_argument("--jobs", type=int, default=2, help="missions flown at once (default 2)")
     p.set_defaults(func=run)
 
 
@@ -295,7 +302,44 @@ def _line(tag: str, obj: Any) -> None:
     print(f"{tag} {json.dumps(obj, sort_keys=True)}", flush=True)
 
 
+def run_sweep_cli(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from bridge.sweep import grid, run_sweep, write_reports
+
+    if args.listen or args.upstream:
+        print("tandem netem: --sweep: runs its own relays; drop --listen/--upstream",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if args.jobs < 1:
+        print(f"tandem netem: --jobs: must be >= 1, got {args.jobs}", file=sys.stderr)
+        return 2
+    if args.seed < 0:
+        print(f"tandem netem: --seed: must be >= 0, got {args.seed}", file=sys.stderr)
+        return 2
+    out = Path(args.sweep_out)
+    cells = grid(fast=args.sweep_fast)
+    t0 = time.monotonic()
+
+    def show(row: dict[str, Any]) -> None:
+        print(f"SWEEP {row['case']:<9} loss {row['loss']:.0%} jitter {row['jitter_ms']:g} ms "
+              f"dup/reorder {'on' if row['dup_reorder'] else 'off'}: {row['result']} "
+              f"({row.get('reason', '')}) {row.get('wall_s', '-')} s", flush=True)  # fmt: skip
+
+    rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show)
+    wall = time.monotonic() - t0
+    meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
+            "jobs": args.jobs}  # fmt: skip
+    paths = write_reports(rows, out, meta)
+    print(paths["md"].read_text())
+    print(f"DONE sweep of {len(rows)} runs in {wall:.0f} s wall ({args.jobs} jobs): "
+          + ", ".join(str(p) for p in paths.values()))  # fmt: skip
+    return 0 if all(r["result"] != "failed" for r in rows) else 1
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "sweep", False) or getattr(args, "sweep_fast", False):
+        return run_sweep_cli(args)
     try:
         if args.duration < 0 or args.stats_interval < 0:
             raise NetemArgsError("--duration/--stats-interval: must be >= 0")

@@ -176,6 +176,7 @@ class AutopilotLink:
         self.bad_count = 0
         self.signing: LinkSigning | None = None
         self.sig_invalid = 0  # frames whose signature did not verify
+        self.stale_count = 0  # LOCAL_POSITION_NED older than the one we hold (dropped)
 
     # ------------------------------------------------------------------ signing
 
@@ -274,6 +275,9 @@ class AutopilotLink:
             return
         self.rx_count += 1
         if mtype == "LOCAL_POSITION_NED":
+            if self.kin is not None and int(msg.time_boot_ms) < self.kin.t_boot_ms:
+                self.stale_count += 1  # reordered or duplicated: never go back in time
+                return
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             # keep a NaN sample: the safety layer must see it and hold
             self.kin = Kinematics(

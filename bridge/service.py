@@ -209,6 +209,7 @@ class Mission:
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
+        self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
         for link in self.links:
             link.on_message = self._telemetry
 
@@ -356,13 +357,23 @@ class Mission:
         self._goto("PREFLIGHT", "both autopilots connected")
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors)."""
+        """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
+
+        In lockstep both are brought to the same instant (the newest vehicle clock) with
+        their velocities: over a jittery link A's and B's latest samples can be of
+        different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
+        is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
         out = []
+        now_ms = self.now_ms()
         for link in self.links:
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
-            out.append(self.frame.from_local(link.origin, link.kin.pos))
+            pos = self.frame.from_local(link.origin, link.kin.pos)
+            if self.cfg.lockstep:
+                lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
+                pos = pos + link.kin.vel * lag
+            out.append(pos)
             out.append(link.kin.vel.copy())
         return out[0], out[1], out[2], out[3]
 
@@ -558,6 +569,11 @@ class Mission:
             if not cfg.lockstep and jitter > 0.5:
                 next_t = time.monotonic()
             t_cycle_wall = time.monotonic()
+            if cfg.lockstep and self.last_cycle_ms >= 0:
+                # steps this cycle covers: over a lossy or jittery link samples come in
+                # bunches; the reference and the profiles advance by the time that passed
+                gap = (self.now_ms() - self.last_cycle_ms) * 1e-3
+                self._cycle_dt = min(max(gap, cfg.dt), 10 * cfg.dt)
             self.last_cycle_ms = self.now_ms()
             for link in self.links:
                 link.send_heartbeat(t_cycle_wall)
@@ -620,7 +636,7 @@ class Mission:
     def _takeoff_cycle(self, pa: np.ndarray, pb: np.ndarray, target_down: float) -> None:
         assert self.frame is not None
         cfg = self.cfg
-        self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * cfg.dt)
+        self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
         if self._takeoff_xy is None:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
@@ -701,7 +717,7 @@ class Mission:
         omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
         tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
         deck = float(pp[2])
-        self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * cfg.dt)
+        self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt)
         v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
         self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
         r = float(np.hypot(*(xp - p_u)))
@@ -830,7 +846,7 @@ class Mission:
             )
             return
         ref = self._reference(xa, xva, xb, xvb)
-        ref.advance(a_u, alpha, self.cfg.dt)
+        ref.advance(a_u, alpha, self._cycle_dt)
         ra, rb = ref.uavs(a_u, alpha)
         self._send_pair(
             sp.track(f, self.a.origin, ra.pos, ra.vel, ra.acc, down, v_down),
@@ -1066,6 +1082,7 @@ class Mission:
                 "vehicle_params": self.params_read,
                 "signing": {link.name: link.signing_counts() for link in self.links},
                 "rx_dropped": {link.name: link.bad_count for link in self.links},
+                "rx_stale": {link.name: link.stale_count for link in self.links},
                 "events": self.events,
             }
         )

@@ -1,0 +1,343 @@
+"""The tolerance sweep (`tandem netem --sweep`): missions through one relay per vehicle.
+
+Each cell of the grid (loss x jitter x duplication+reordering) flies the stationary
+(theta_L = -90 deg) and the maneuvering (M1) missions in lockstep: the emulator (px4
+response, rigid payload) in this process, one `Relay` in front of each vehicle, the
+simulated platform on the mission clock, the bridge's `Mission` flying the whole mission as
+`tandem demo` does (take-off, guidance, descent onto the platform, disarm). Each run is classified:
+
+    delivered  softly (relative speed under the scenario's soft speed at the gate) and
+               landed on the platform, disarmed; `spec` says whether every SPEC tolerance
+               (landing angle, link angle, LOS, touchdown range) held too
+    held       not delivered, but it ended in a commanded hold (safety reason given)
+    failed     anything else: an exception, a hold not confirmed, or a vehicle that is
+               neither in Hold nor landed nor braking on a zero-velocity setpoint
+
+The last check is made on the emulator's truth after the run ("never a vehicle left
+accelerating on a stale setpoint"): each vehicle is disarmed on the ground, or in
+AUTO.LOITER (Hold), or in OFFBOARD whose last accepted setpoint is a zero-velocity hold.
+
+Time in lockstep. The world steps only when both setpoints for the current step are in,
+so a relay delaying on the wall clock would only slow the run down: the vehicle would
+still act on a setpoint computed from the state of the same step (zero latency seen by
+the control loop), until the delay exceeded the emulator's lockstep timeout. The sweep
+therefore runs the relays on the emulator's sim clock (`Relay(clock=...)`): a datagram
+delayed by d leaves once the world has advanced d. A setpoint then carries an old step
+stamp and never releases a step, so the emulator runs in its stalled mode at real-time
+pace (one step per dt of wall time) and the vehicle acts on setpoints computed from a
+state d_down + d_up old in sim time: the latency a real radio link adds. A lost datagram
+costs one lockstep timeout of wall time (the world then steps on the last setpoint: in
+sim time exactly what a lost setpoint does at 100 Hz). Jitter is uniform in [0, J] per
+datagram and FIFO (a serial radio never reorders by itself); reordering is the separate
+option. The cost: a cell with jitter runs at real-time pace, a lossy cell pays one
+`LOCKSTEP_TIMEOUT_S` per stall.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from bridge.links import HOLD, AutopilotLink
+from bridge.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
+from bridge.procs import free_port
+
+LOSSES = (0.0, 0.05, 0.10, 0.20, 0.30)
+JITTERS_MS = (0.0, 20.0, 50.0, 100.0)
+DUP_REORDER = (False, True)
+DUP_P, REORDER_P = 0.05, 0.05  # per datagram when duplication+reordering is on
+MISSIONS = (
+    ("scenarios/paper-stationary.toml", "thetaL-90"),
+    ("scenarios/paper-maneuvering.toml", "M1"),
+)
+FAST_CELLS = ((0.0, 0.0, False), (0.10, 50.0, True))
+LOCKSTEP_TIMEOUT_S = 0.05
+VEHICLE_PARAMS = {"MPC_TILTMAX_AIR": 70.0, "SIM_KDV": 0.2}
+OUTCOMES = ("delivered", "held", "failed")
+
+
+@dataclass(frozen=True)
+class Cell:
+    loss: float
+    jitter_ms: float
+    dup_reorder: bool
+
+    def impairments(self) -> Impairments:
+        return Impairments(
+            loss=self.loss,
+            jitter_ms=self.jitter_ms,
+            duplicate=DUP_P if self.dup_reorder else 0.0,
+            reorder=REORDER_P if self.dup_reorder else 0.0,
+        )
+
+    @property
+    def label(self) -> str:
+        return f"loss {self.loss:.0%} jitter {self.jitter_ms:g} ms dup/reorder " + (
+            "on" if self.dup_reorder else "off"
+        )
+
+
+def grid(fast: bool = False) -> list[Cell]:
+    if fast:
+        return [Cell(*c) for c in FAST_CELLS]
+    return [Cell(lo, j, d) for d in DUP_REORDER for lo in LOSSES for j in JITTERS_MS]
+
+
+def vehicle_end(emu: Any, i: int) -> tuple[bool, str]:
+    """Is vehicle i safe after the run (landed, in Hold, or braking on a zero-velocity
+    setpoint)? And what it is doing, in words."""
+    tr = emu.truth(i)
+    if not tr.armed and tr.on_ground:
+        return True, "landed, disarmed"
+    if tuple(tr.mode) == HOLD:
+        return True, "AUTO.LOITER (Hold)"
+    sp = emu.last_setpoint(i)
+    if tuple(tr.mode) == (6, 0) and sp is not None:
+        zero = (
+            sp.pos == (None, None, None)
+            and all(v == 0.0 for v in sp.vel)
+            and sp.acc == (None, None, None)
+        )
+        if zero:
+            return True, "OFFBOARD on a zero-velocity setpoint"
+        return False, f"OFFBOARD on a moving setpoint {sp}"
+    return False, f"mode {tr.mode}, armed {tr.armed}, on ground {tr.on_ground}"
+
+
+def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> dict[str, Any]:
+    """One mission through two relays on the sim clock; the result row."""
+    from bridge.platform import PlatformFeed, SimClock, open_session
+    from bridge.platform_sim import PlatformPublisher, Profile
+    from bridge.service import Mission, MissionConfig
+    from guidance.scenarios import load_scenario
+    from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+    from sim_autopilot.scenario import config_from_case
+
+    case = load_scenario(scenario).case(case_name)
+    out.mkdir(parents=True, exist_ok=True)
+    holder: dict[str, Any] = {}
+
+    def sim_clock() -> float:
+        emu = holder.get("emu")
+        return 0.0 if emu is None else emu.t_us * 1e-6
+
+    ground = [free_port(), free_port()]
+    vehicle_ports = [free_port(), free_port()]
+    rules = DirectionRules(cell.impairments())
+    relays = [
+        Relay(
+            (LOOPBACK, 0),
+            (LOOPBACK, vehicle_ports[i]),
+            NetemConfig(up=rules, down=rules, seed=seed * 1000 + i),
+            ground=(LOOPBACK, ground[i]),
+            clock=sim_clock,
+        )
+        for i in range(2)
+    ]
+    links = (
+        AutopilotLink(f"udpin:127.0.0.1:{ground[0]}", "A"),
+        AutopilotLink(f"udpin:127.0.0.1:{ground[1]}", "B"),
+    )
+    base = EmulatorConfig(
+        vehicles=tuple(
+            VehicleConfig(
+                response="px4",
+                params=VEHICLE_PARAMS,
+                bind_port=vehicle_ports[i],
+                target_port=relays[i].upstream_bind_addr[1],
+                start_ned=(0.0, case.link.L * i, 0.0),
+            )
+            for i in range(2)
+        ),
+        coupling="rigid",
+        lockstep=True,
+        lockstep_timeout_s=LOCKSTEP_TIMEOUT_S,
+    )
+    emu = Emulator(config_from_case(case, base, altitude_m=10.0))
+    holder["emu"] = emu
+    zp = free_port(socket.SOCK_STREAM)
+    bridge_s = open_session([f"tcp/127.0.0.1:{zp}"], [])
+    pub_s = open_session([], [f"tcp/127.0.0.1:{zp}"])
+    _pub = PlatformPublisher(pub_s, Profile.from_case(case), "tandem/platform/state", 50.0,
+                             "tandem/clock")  # fmt: skip
+    feed = PlatformFeed(bridge_s)
+    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0)
+    t0 = time.monotonic()
+    try:
+        for r in relays:
+            r.start()
+        emu.start()
+        oc = Mission(cfg, *links, feed, out, None, SimClock(bridge_s), log=lambda s: None).run()
+        wall = time.monotonic() - t0
+        ends = [vehicle_end(emu, i) for i in range(2)]
+        counters = [r.counters() for r in relays]
+        stalls = emu.stats(0)["stalls"]
+        sim_s = emu.time_ms / 1000.0
+    finally:
+        emu.stop()
+        for r in relays:
+            r.stop()
+        feed.close()
+        pub_s.close()
+        bridge_s.close()
+        for link in links:
+            link.close()
+    s = oc.summary
+    safe = all(ok for ok, _ in ends)
+    landed = oc.state == "DONE" and all(w == "landed, disarmed" for _, w in ends)
+    if safe and landed and s.get("soft"):
+        result = "delivered"  # softly; `spec` says whether inside the SPEC tolerances
+    elif safe and oc.state in ("HOLD", "ABORTED") and s.get("safety"):
+        result = "held"
+    else:
+        result = "failed"
+    return {
+        **asdict(cell),
+        "case": case_name,
+        "seed": seed,
+        "result": result,
+        "reason": oc.reason,
+        "final_state": oc.state,
+        "spec": bool(oc.delivered),
+        "vehicles_after": [w for _, w in ends],
+        "t_land_s": s.get("t_land_s"),
+        "r_final_m": s.get("r_final_m"),
+        "v_rel_final_mps": s.get("v_rel_final_mps"),
+        "landing_angle_error_deg": s.get("landing_angle_error_deg"),
+        "link_error_deg": s.get("link_error_deg"),
+        "touchdown_range_m": (s.get("terminal") or {}).get("touchdown_range_m"),
+        "wall_s": round(wall, 2),
+        "sim_s": sim_s,
+        "emulator_stalls": stalls,
+        "relay_lost": [c["up"]["lost_bernoulli"] + c["down"]["lost_bernoulli"] for c in counters],
+        "relay_sent": [c["up"]["sent"] + c["down"]["sent"] for c in counters],
+    }
+
+
+def _job(args: tuple[str, str, Cell, int, str]) -> dict[str, Any]:
+    scenario, case_name, cell, seed, out = args
+    try:
+        return run_one(scenario, case_name, cell, seed, Path(out))
+    except Exception as exc:  # one broken cell must not lose the others
+        return {**asdict(cell), "case": case_name, "seed": seed, "result": "failed",
+                "reason": f"sweep: {type(exc).__name__}: {exc}"}  # fmt: skip
+
+
+def run_sweep(
+    cells: Iterable[Cell],
+    out: Path,
+    seed: int = 1,
+    jobs: int = 2,
+    missions: tuple[tuple[str, str], ...] = MISSIONS,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Every mission in every cell (`jobs` processes); rows in grid order."""
+    work = []
+    for k, cell in enumerate(cells):
+        for scenario, case_name in missions:
+            d = out / "runs" / f"{k:02d}_{case_name}"
+            work.append((scenario, case_name, cell, seed, str(d)))
+    rows: list[dict[str, Any]] = []
+    if jobs <= 1:
+        for w in work:
+            rows.append(_job(w))
+            if progress:
+                progress(rows[-1])
+        return rows
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
+        for row in ex.map(_job, work):
+            rows.append(row)
+            if progress:
+                progress(row)
+    return rows
+
+
+# -- reports ---------------------------------------------------------------------------
+
+
+def _f(x: Any, fmt: str) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """One line per cell and mission: outcome, landing errors, time to land."""
+    head = (
+        "| loss | jitter [ms] | dup+reorder | case | result | SPEC | t_land [s] | r [m] | "
+        "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | wall [s] | reason |\n"
+        "|---:|---:|:---:|:---|:---|:---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
+    )
+    lines = []
+    for r in rows:
+        reason = "" if r["result"] == "delivered" else str(r.get("reason", ""))[:70]
+        lines.append(
+            f"| {r['loss']:.0%} | {r['jitter_ms']:g} | {'on' if r['dup_reorder'] else 'off'} "
+            f"| {r['case']} | {r['result']} | {'yes' if r.get('spec') else 'no'} "
+            f"| {_f(r.get('t_land_s'), '.2f')} "
+            f"| {_f(r.get('r_final_m'), '.3f')} | {_f(r.get('v_rel_final_mps'), '.3f')} "
+            f"| {_f(r.get('landing_angle_error_deg'), '.2f')} "
+            f"| {_f(r.get('link_error_deg'), '.2f')} | {_f(r.get('touchdown_range_m'), '.3f')} "
+            f"| {_f(r.get('wall_s'), '.1f')} | {reason.replace('|', '/')} |"
+        )
+    counts = {o: sum(r["result"] == o for r in rows) for o in OUTCOMES}
+    foot = "\n\n" + ", ".join(f"{k}: {v}" for k, v in counts.items()) + f" of {len(rows)} runs\n"
+    return head + "\n".join(lines) + foot
+
+
+def heatmap(rows: list[dict[str, Any]], path: Path) -> Path:
+    """A panel per (mission, dup/reorder): loss x jitter, colour = outcome, text = t_land."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    cases = sorted({r["case"] for r in rows}, key=lambda c: (c != "thetaL-90", c))
+    drs = sorted({r["dup_reorder"] for r in rows})
+    losses = sorted({r["loss"] for r in rows})
+    jitters = sorted({r["jitter_ms"] for r in rows})
+    cmap = ListedColormap(["#4caf50", "#ffb300", "#e53935", "#eeeeee"])
+    fig, axes = plt.subplots(len(cases), len(drs), figsize=(4.2 * len(drs), 3.4 * len(cases)),
+                             squeeze=False)  # fmt: skip
+    for ci, case in enumerate(cases):
+        for di, dr in enumerate(drs):
+            ax = axes[ci][di]
+            z = [[3.0] * len(jitters) for _ in losses]
+            text = [[""] * len(jitters) for _ in losses]
+            for r in rows:
+                if r["case"] != case or r["dup_reorder"] != dr:
+                    continue
+                i, j = losses.index(r["loss"]), jitters.index(r["jitter_ms"])
+                z[i][j] = float(OUTCOMES.index(r["result"]))
+                t = r.get("t_land_s")
+                text[i][j] = r["result"][0].upper() + ("" if t is None else f"\n{t:.1f} s")
+            ax.imshow(z, cmap=cmap, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
+            for i in range(len(losses)):
+                for j in range(len(jitters)):
+                    ax.text(j, i, text[i][j], ha="center", va="center", fontsize=8)
+            ax.set_xticks(range(len(jitters)), [f"{j:g}" for j in jitters])
+            ax.set_yticks(range(len(losses)), [f"{lo:.0%}" for lo in losses])
+            ax.set_xlabel("jitter [ms] (each way, sim time)")
+            ax.set_ylabel("loss (each way)")
+            ax.set_title(f"{case}, dup+reorder {'on' if dr else 'off'}", fontsize=10)
+    fig.suptitle("D delivered softly / H held safely / F failed; t = time to land")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_reports(rows: list[dict[str, Any]], out: Path, meta: dict[str, Any]) -> dict[str, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "sweep.json", "md": out / "sweep.md", "png": out / "sweep.png"}
+    paths["json"].write_text(json.dumps({"meta": meta, "rows": rows}, indent=1, default=str))
+    paths["md"].write_text(markdown(rows))
+    heatmap(rows, paths["png"])
+    return paths
