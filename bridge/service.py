@@ -203,7 +203,9 @@ class Mission:
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
         self.terminal_info: dict[str, Any] = {}
-        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
+        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+        self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
@@ -223,13 +225,13 @@ class Mission:
         d["vehicle"], d["t_rx"] = name, time.monotonic()
         self._tlog.write(json.dumps(d, default=str) + "\n")
         self._tlog_n += 1
-        if self._tlog_n % 200 == 0:
-            self._tlog.flush()
 
     def _event(self, text: str, level: str = "INFO") -> None:
         t = self.now_s()
         te = t - self.t_engage_s if self.t_engage_s is not None else t
         self.events.append({"t_s": t, "state": self.state, "text": text, "level": level})
+        if not self._elog.closed:
+            self._elog.write(json.dumps(self.events[-1]) + "\n")
         self._print(f"[{t:9.3f}] {self.state:<9} {text}")
         if self.rec is not None:
             self.rec.event(te, f"{self.state}: {text}", level)
@@ -394,6 +396,14 @@ class Mission:
 
     def _preflight(self) -> None:
         cfg, case = self.cfg, self.case
+        for link in self.links:
+            # a restarted bridge never takes over vehicles already flying (someone else's
+            # mission, or ours before a crash: their failsafe is in charge)
+            if link.armed and not cfg.engage_airborne:
+                raise SafetyStop(
+                    f"preflight: {link.name} is already armed ({mode_name(link.mode)}): "
+                    f"not taking over a vehicle in flight; land it or let its failsafe act"
+                )
         wait_until = time.monotonic() + cfg.connect_timeout_s
         while any(link.kin is None for link in self.links) or self.feed.latest is None:
             self._check_signal()
@@ -1086,8 +1096,8 @@ class Mission:
                 "events": self.events,
             }
         )
-        self._tlog.flush()
         self._tlog.close()
+        self._elog.close()
         write_json(self.out / "summary.json", summary)
         if series:
             write_series(self.out / "series.npz", series)
