@@ -50,6 +50,24 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--telemetry-timeout", type=float, default=0.3, help="[s]")
     p.add_argument("--platform-timeout", type=float, default=0.3, help="[s]")
+    p.add_argument(
+        "--platform-max-speed",
+        type=float,
+        default=40.0,
+        help="platform messages with |vel| above this are dropped [m/s]",
+    )
+    p.add_argument(
+        "--platform-max-accel",
+        type=float,
+        default=20.0,
+        help="platform messages with |acc| or a_max above this are dropped [m/s^2]",
+    )
+    p.add_argument(
+        "--platform-future-tolerance",
+        type=float,
+        default=0.2,
+        help="platform messages stamped further ahead of our clock are dropped [s]",
+    )
     p.add_argument("--link-tolerance", type=float, default=0.5, help="|A-B| - L bound [m]")
     p.add_argument("--geofence", type=float, default=1000.0, help="radius about origin [m]")
     p.add_argument(
@@ -132,6 +150,9 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "lockstep": getattr(args, "lockstep", False),
         "telemetry_timeout_s": args.telemetry_timeout,
         "platform_timeout_s": args.platform_timeout,
+        "platform_max_speed_mps": args.platform_max_speed,
+        "platform_max_accel_mps2": args.platform_max_accel,
+        "platform_future_tolerance_s": args.platform_future_tolerance,
         "link_tolerance_m": args.link_tolerance,
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,

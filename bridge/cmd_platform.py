@@ -18,7 +18,7 @@ from typing import Any
 
 from bridge.frames import Geodetic
 from bridge.platform import CLOCK_KEY, DEFAULT_KEY, open_session
-from bridge.platform_sim import DEFAULT_ORIGIN, PlatformPublisher, Profile, load_profile
+from bridge.platform_sim import DEFAULT_ORIGIN, FAULTS, PlatformPublisher, Profile, load_profile
 from guidance.scenarios import ScenarioError, load_scenario
 
 MANEUVERING = "scenarios/paper-maneuvering.toml"
@@ -66,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"follow the lockstep mission clock on KEY (default {CLOCK_KEY})",
     )
     p.add_argument("--duration", type=float, default=math.inf, help="stop after [s]")
-    p.add_argument("--fault", choices=("nan", "stop"), help="inject a fault (tests)")
+    p.add_argument("--fault", choices=FAULTS, help="inject a fault (tests)")
     p.add_argument(
         "--fault-at", type=float, default=math.inf, help="engagement time of the fault [s]"
     )

@@ -16,6 +16,12 @@ every received frame is checked by `LinkSigning.check` before anything looks at 
 `signing.counters`, never used: the telemetry goes stale and the safety layer holds);
 without it, it is used but counted, so a vehicle signing with another key is detected
 (`signing_problem`). The key lives only in the `LinkSigning` and pymavlink objects.
+
+Implausible telemetry (NaN/inf or out-of-range positions and velocities, a home or origin
+that is not a place, a non-finite parameter value) is dropped and counted per type and
+reason (`implausible`, in the summary's `rx_implausible`), never used: the telemetry goes
+stale (or a parameter unanswered) and the safety layer holds. `receive(data)` takes one
+datagram through the same path as `poll` (the fuzzer's entry point).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import os
 import select
 import struct
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -72,6 +79,11 @@ MODE_NAMES = {
 }
 
 LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
+# telemetry beyond these cannot be a multicopter's local state: dropped and counted
+POS_MAX_M = 1.0e6
+VEL_MAX_MPS = 300.0
+PARAM_MAX = 2.0**31  # |value| of any PX4 parameter (INT32 range)
+MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
 
 
 class Result(enum.Enum):
@@ -172,11 +184,12 @@ class AutopilotLink:
         self._acks: list[tuple[int, int, float]] = []
         self._params: dict[str, float] = {}
         self._last_hb_sent = -1.0
-        self.rx_count = 0
+        self.rx_count = 0  # frames from the vehicle that got past the source and value checks
         self.bad_count = 0
         self.signing: LinkSigning | None = None
         self.sig_invalid = 0  # frames whose signature did not verify
         self.stale_count = 0  # LOCAL_POSITION_NED older than the one we hold (dropped)
+        self.implausible: Counter[str] = Counter()  # "TYPE: why" -> frames dropped
 
     # ------------------------------------------------------------------ signing
 
@@ -228,10 +241,30 @@ class AutopilotLink:
             if msg is None:
                 break
             n += 1
+            if msg.get_type().startswith("UNKNOWN_"):
+                self._forget(msg.get_type())
             if self.signing is not None and not self._signed_ok(msg):
                 continue
             self._take(msg)
         return n
+
+    def _forget(self, mtype: str) -> None:
+        """pymavlink keeps the last message of every type per system: an unknown id (24 bits
+        of them) would grow it without bound (found by the bridge fuzzer, seed 1)."""
+        for st in self.conn.sysid_state.values():
+            st.messages.pop(mtype, None)
+
+    def receive(self, data: bytes) -> int:
+        """One datagram through `poll`'s path (pymavlink's `recv_msg`, signing, `_take`)
+        as if it had just arrived, from a clean parser: the fuzzer's and tests' entry."""
+        mav = self.conn.mav
+        mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1
+        pending = [bytes(data)]
+        self.conn.recv = lambda n=None: pending.pop() if pending else b""
+        try:
+            return self.poll()
+        finally:
+            del self.conn.recv  # back to the class's socket read
 
     def _signed_ok(self, msg: Any) -> bool:
         """The signing verdict on one received message (BAD_DATA is not judged)."""
@@ -273,13 +306,16 @@ class AutopilotLink:
             )
         elif self.sysid is None:
             return
+        why = implausible(msg)
+        if why is not None:
+            self.implausible[f"{mtype}: {why}"] += 1  # dropped: never used, goes stale
+            return
         self.rx_count += 1
         if mtype == "LOCAL_POSITION_NED":
             if self.kin is not None and int(msg.time_boot_ms) < self.kin.t_boot_ms:
                 self.stale_count += 1  # reordered or duplicated: never go back in time
                 return
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            # keep a NaN sample: the safety layer must see it and hold
             self.kin = Kinematics(
                 t_boot_ms=int(msg.time_boot_ms),
                 pos=np.array(vals[:3], dtype=float),
@@ -289,6 +325,7 @@ class AutopilotLink:
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
         elif mtype == "COMMAND_ACK":
             self._acks.append((msg.command, msg.result, now))
+            del self._acks[:-MAX_KEPT]  # a vehicle acking what we never sent: bounded
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
         elif mtype == "GPS_GLOBAL_ORIGIN":
@@ -296,25 +333,32 @@ class AutopilotLink:
                 self.origin = Geodetic.from_mavlink(msg.latitude, msg.longitude, msg.altitude)
                 self.origin_source = "GPS_GLOBAL_ORIGIN"
             except ValueError:
-                pass
+                self.implausible["GPS_GLOBAL_ORIGIN: position"] += 1
         elif mtype == "HOME_POSITION":
-            try:
-                self.home = Geodetic.from_mavlink(msg.latitude, msg.longitude, msg.altitude)
-                self.home_local = np.array([msg.x, msg.y, msg.z], dtype=float)
+            try:  # all or nothing: a home whose origin cannot be derived is not taken
+                home = Geodetic.from_mavlink(msg.latitude, msg.longitude, msg.altitude)
+                home_local = np.array([msg.x, msg.y, msg.z], dtype=float)
+                origin = origin_from_home(home, home_local)
             except ValueError:
-                pass
-            if self.origin is None and self.home is not None and self.home_local is not None:
-                self.origin = origin_from_home(self.home, self.home_local)
-                self.origin_source = "HOME_POSITION"
+                self.implausible["HOME_POSITION: position"] += 1
+            else:
+                self.home, self.home_local = home, home_local
+                if self.origin is None:
+                    self.origin, self.origin_source = origin, "HOME_POSITION"
         elif mtype == "GLOBAL_POSITION_INT":
             self.global_alt_m = msg.alt * 1e-3
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
         elif mtype == "PARAM_VALUE":
-            self._params[_param_name(msg.param_id)] = _param_decode(msg.param_value, msg.param_type)
+            value = _param_decode(msg.param_value, msg.param_type)
+            if not (math.isfinite(value) and abs(value) <= PARAM_MAX):
+                self.implausible["PARAM_VALUE: non-finite or out of range"] += 1
+                return
+            self._params[_param_name(msg.param_id)] = value
         elif mtype == "NAMED_VALUE_FLOAT" and _param_name(msg.name) == "LINK_N":
             self.link_force_n = float(msg.value)
         elif mtype == "STATUSTEXT":
             self.statustext.append(str(msg.text))
+            del self.statustext[:-MAX_KEPT]
         if self.on_message is not None:
             self.on_message(self.name, msg)
 
@@ -532,6 +576,24 @@ class AutopilotLink:
             if left <= 0.0:
                 return False
             wait_readable([self], min(left, 0.01))
+
+
+def implausible(msg: Any) -> str | None:
+    """Why the used fields of a telemetry message cannot be true (None when plausible)."""
+    mtype = msg.get_type()
+    if mtype == "LOCAL_POSITION_NED":
+        pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+        if not all(math.isfinite(v) for v in (*pos, *vel)):
+            return "non-finite"
+        if max(map(abs, pos)) > POS_MAX_M or max(map(abs, vel)) > VEL_MAX_MPS:
+            return "out of range"
+    elif mtype == "HOME_POSITION":
+        xyz = (msg.x, msg.y, msg.z)
+        if not all(math.isfinite(v) and abs(v) <= POS_MAX_M for v in xyz):
+            return "non-finite or out of range"
+    elif mtype == "NAMED_VALUE_FLOAT" and not (math.isfinite(msg.value) and abs(msg.value) <= 1e6):
+        return "non-finite or out of range"
+    return None
 
 
 def wait_readable(links: list[AutopilotLink], timeout: float) -> bool:

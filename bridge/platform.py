@@ -23,6 +23,16 @@ writes it with one line. The version byte lets a reader refuse what it cannot pa
        128    2 reserved (0)
 
 A WGS84-only publisher sets `origin` to its fix and the NED vectors' position to zero.
+
+Feed rules (`PlatformFeed.offer`, every message): well-formed (size, magic, version,
+clock, origin: `decode`), plausible (`check_values`: every number finite, |vel| and |acc|
+within `FeedRules`, 0 <= a_max <= the acceleration bound), newer than the one held (seq
+increasing in serial-number arithmetic, stamp not older, same clock) and not stamped
+beyond `future_tolerance_s` ahead of the reader's clock on that message's clock. Anything
+else is dropped and counted per reason (`PlatformFeed.counts`, in the run summary), never
+used: the previous good state stays the latest, ages, and the service's staleness check
+then holds. A publisher restarted from seq 0 is therefore refused until the bridge is.
+
 The bridge converts the position into its common frame and extrapolates the state to its
 own cycle time with the velocity and acceleration (at most `max_extrapolation_s`).
 
@@ -38,7 +48,10 @@ import math
 import struct
 import threading
 import time
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -56,8 +69,35 @@ DEFAULT_KEY = "tandem/platform/state"
 CLOCK_KEY = "tandem/clock"  # lockstep: (now_us, engage_us) int64 LE; engage_us < 0: not yet
 
 
+# why a message was dropped (the keys of PlatformFeed.counts()["dropped"])
+REASONS = ("size", "magic", "version", "clock", "origin", "non_finite", "speed", "accel",
+           "a_max", "seq", "stamp", "future")  # fmt: skip
+
+
 class PlatformMessageError(ValueError):
     """A platform message that cannot be used; the text names the field and rule."""
+
+    def __init__(self, text: str, reason: str = "size") -> None:
+        super().__init__(text)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class FeedRules:
+    """Plausibility bounds of the platform state (`tandem fly --platform-max-*`)."""
+
+    max_speed_mps: float = 40.0
+    max_accel_mps2: float = 20.0
+    future_tolerance_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed_mps", "max_accel_mps2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        v = self.future_tolerance_s
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"future_tolerance_s: must be finite and >= 0 (got {v!r})")
 
 
 @dataclass(frozen=True)
@@ -100,19 +140,21 @@ class PlatformState:
 def decode(data: bytes) -> PlatformState:
     """Parse and validate one message (raises PlatformMessageError naming the field)."""
     if len(data) != PLATFORM_SIZE:
-        raise PlatformMessageError(f"message: must be {PLATFORM_SIZE} bytes (got {len(data)})")
+        raise PlatformMessageError(
+            f"message: must be {PLATFORM_SIZE} bytes (got {len(data)})", "size"
+        )
     f = struct.unpack(PLATFORM_FORMAT, data)
     if f[0] != MAGIC:
-        raise PlatformMessageError(f"magic: must be {MAGIC!r} (got {f[0]!r})")
+        raise PlatformMessageError(f"magic: must be {MAGIC!r} (got {f[0]!r})", "magic")
     if f[1] != VERSION:
-        raise PlatformMessageError(f"version: must be {VERSION} (got {f[1]})")
+        raise PlatformMessageError(f"version: must be {VERSION} (got {f[1]})", "version")
     if f[2] not in (CLOCK_UNIX, CLOCK_SIM):
-        raise PlatformMessageError(f"clock: must be 0 (UNIX) or 1 (sim) (got {f[2]})")
+        raise PlatformMessageError(f"clock: must be 0 (UNIX) or 1 (sim) (got {f[2]})", "clock")
     try:
         origin = Geodetic(f[6], f[7], f[8])
     except ValueError as exc:
-        raise PlatformMessageError(f"origin.{exc}") from None
-    # NaN/inf in the vectors are kept: the safety layer must see them and hold.
+        raise PlatformMessageError(f"origin.{exc}", "origin") from None
+    # NaN/inf in the vectors are kept here (`check_values` judges them): the feed drops them
     return PlatformState(
         seq=f[4],
         stamp_us=f[5],
@@ -126,6 +168,32 @@ def decode(data: bytes) -> PlatformState:
         stationary=bool(f[3] & FLAG_STATIONARY),
         running=bool(f[3] & FLAG_RUNNING),
     )
+
+
+def check_values(st: PlatformState, rules: FeedRules) -> None:
+    """Raise PlatformMessageError (reason and field named) unless `st` is plausible."""
+    if not finite_state(st) or not math.isfinite(st.heading_deg):
+        raise PlatformMessageError(f"seq {st.seq}: non-finite value", "non_finite")
+    speed = math.hypot(*map(float, st.vel_ned))
+    if speed > rules.max_speed_mps:
+        raise PlatformMessageError(
+            f"vel_ned: |v| = {speed:.4g} m/s exceeds {rules.max_speed_mps} m/s", "speed"
+        )
+    acc = math.hypot(*map(float, st.acc_ned))
+    if acc > rules.max_accel_mps2:
+        raise PlatformMessageError(
+            f"acc_ned: |a| = {acc:.4g} m/s^2 exceeds {rules.max_accel_mps2} m/s^2", "accel"
+        )
+    if not 0.0 <= st.a_max <= rules.max_accel_mps2:
+        raise PlatformMessageError(
+            f"a_max: must be in [0, {rules.max_accel_mps2}] m/s^2 (got {st.a_max:.4g})", "a_max"
+        )
+
+
+def seq_after(seq: int, last: int) -> bool:
+    """`seq` comes after `last` (uint32 serial-number arithmetic, RFC 1982)."""
+    d = (seq - last) & 0xFFFFFFFF
+    return 0 < d < 0x80000000
 
 
 def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
@@ -161,29 +229,120 @@ class PlatformFix:
 
 
 class PlatformFeed:
-    """Latest-value subscriber of the platform key (a callback keeps only the newest)."""
+    """Latest-value subscriber of the platform key: `offer` judges every message (the
+    module's feed rules) and keeps only the newest good one."""
 
-    def __init__(self, session: zenoh.Session, key: str = DEFAULT_KEY) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session | None,
+        key: str = DEFAULT_KEY,
+        rules: FeedRules | None = None,
+    ) -> None:
         self._lock = threading.Condition()
         self._latest: PlatformState | None = None
+        self.rules = rules or FeedRules()
+        # the reader's clock for CLOCK_SIM messages (the mission sets it in lockstep);
+        # without one the future-stamp rule is not applied to them
+        self.sim_now_us: Callable[[], int] | None = None
         self.received = 0
-        self.rejected = 0
+        self.accepted = 0
+        self.dropped: Counter[str] = Counter()
+        self.dropped_since_good: Counter[str] = Counter()
         self.last_error = ""
-        self._sub = session.declare_subscriber(key, self._on_sample)
+        self._sub = None if session is None else session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         try:
-            st = decode(sample.payload.to_bytes())
-        except PlatformMessageError as exc:
-            with self._lock:
-                self.rejected += 1
-                self.last_error = str(exc)
-            return
+            data = sample.payload.to_bytes()
+        except Exception as exc:  # never raise into Zenoh's thread
+            data = b""
+            self.last_error = f"payload: {exc}"
+        self.offer(data)
+
+    def _now_us(self, clock: int) -> int | None:
+        if clock == CLOCK_UNIX:
+            return time.time_ns() // 1000
+        return None if self.sim_now_us is None else int(self.sim_now_us())
+
+    def offer(self, data: bytes) -> bool:
+        """One received message: True when it became the latest state; else it was
+        dropped and counted under its reason. Never raises."""
         with self._lock:
-            if self._latest is None or st.stamp_us >= self._latest.stamp_us:
-                self._latest = st
             self.received += 1
+            try:
+                st = decode(data)
+                check_values(st, self.rules)
+                now = self._now_us(st.clock)
+                if now is not None and st.stamp_us > now + self.rules.future_tolerance_s * 1e6:
+                    raise PlatformMessageError(
+                        f"stamp_us: {(st.stamp_us - now) * 1e-6:.3f} s in the future "
+                        f"(tolerance {self.rules.future_tolerance_s} s)",
+                        "future",
+                    )
+                held = self._latest
+                if held is not None:
+                    if st.clock != held.clock:
+                        raise PlatformMessageError(
+                            f"clock: changed from {held.clock} to {st.clock}", "clock"
+                        )
+                    if not seq_after(st.seq, held.seq):
+                        raise PlatformMessageError(
+                            f"seq: {st.seq} does not follow {held.seq}", "seq"
+                        )
+                    if st.stamp_us < held.stamp_us:
+                        raise PlatformMessageError(
+                            f"stamp_us: {st.stamp_us} older than the held {held.stamp_us}",
+                            "stamp",
+                        )
+            except PlatformMessageError as exc:
+                self.dropped[exc.reason] += 1
+                self.dropped_since_good[exc.reason] += 1
+                self.last_error = str(exc)
+                return False
+            except Exception as exc:  # a bug here must not kill the feed (fuzz: a finding)
+                self.dropped["internal"] += 1
+                self.dropped_since_good["internal"] += 1
+                self.last_error = f"internal: {exc!r}"
+                return False
+            self._latest = st
+            self.accepted += 1
+            self.dropped_since_good.clear()
             self._lock.notify_all()
+            return True
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.dropped.values())
+
+    def counts(self) -> dict[str, Any]:
+        """What the feed received, accepted and dropped (per reason): for the summary."""
+        with self._lock:
+            return {
+                "received": self.received,
+                "accepted": self.accepted,
+                "dropped": dict(sorted(self.dropped.items())),
+                "last_error": self.last_error,
+                "rules": {
+                    "max_speed_mps": self.rules.max_speed_mps,
+                    "max_accel_mps2": self.rules.max_accel_mps2,
+                    "future_tolerance_s": self.rules.future_tolerance_s,
+                },
+            }
+
+    def drop_note(self) -> str:
+        """The messages dropped since the last good one, for a hold reason ("" if none)."""
+        with self._lock:
+            if not self.dropped_since_good:
+                return ""
+            n = sum(self.dropped_since_good.values())
+            why = ", ".join(f"{k} {v}" for k, v in sorted(self.dropped_since_good.items()))
+            return f"; {n} message(s) dropped since the last good one ({why}: {self.last_error})"
+
+    def digest(self) -> tuple[Any, ...]:
+        """The state a message could change (the fuzzer compares it around one)."""
+        with self._lock:
+            st = self._latest
+            return (self.accepted, None if st is None else st.encode())
 
     @property
     def latest(self) -> PlatformState | None:
@@ -224,8 +383,9 @@ class PlatformFeed:
         )
 
     def close(self) -> None:
-        with contextlib.suppress(zenoh.ZError):
-            self._sub.undeclare()
+        if self._sub is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._sub.undeclare()
 
 
 class SimClock:

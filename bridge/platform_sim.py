@@ -203,6 +203,30 @@ class PlatformModel:
         )
 
 
+# faults a publisher can inject from `fault_at_s` on (tests, `tandem platform --fault`):
+# stop publishing, or publish messages the bridge's feed rules must drop
+FAULTS = ("nan", "stop", "speed", "accel", "future", "seq", "version")
+
+
+def faulty(st: PlatformState, fault: str) -> bytes:
+    """The message `st` broken as `fault` says."""
+    kw: dict = {}
+    if fault == "nan":
+        kw["pos_ned"] = np.array([math.nan, 0.0, 0.0])
+    elif fault == "speed":
+        kw["vel_ned"] = np.array([500.0, 0.0, 0.0])
+    elif fault == "accel":
+        kw["acc_ned"] = np.array([0.0, 100.0, 0.0])
+    elif fault == "future":
+        kw["stamp_us"] = st.stamp_us + 10_000_000
+    elif fault == "seq":
+        kw["seq"] = 0  # a restarted (or replaying) publisher
+    data = PlatformState(**{**st.__dict__, **kw}).encode()
+    if fault == "version":
+        data = data[:4] + bytes([2]) + data[5:]
+    return data
+
+
 class PlatformPublisher:
     """Publishes a profile on Zenoh, in real time or on the mission clock."""
 
@@ -218,8 +242,8 @@ class PlatformPublisher:
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz: must be > 0 (got {rate_hz})")
-        if fault not in (None, "nan", "stop"):
-            raise ValueError(f"fault: must be 'nan' or 'stop' (got {fault!r})")
+        if fault is not None and fault not in FAULTS:
+            raise ValueError(f"fault: must be one of {FAULTS} (got {fault!r})")
         self.model = PlatformModel(profile)
         self.period_us = round(1e6 / rate_hz)
         self.pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -235,11 +259,10 @@ class PlatformPublisher:
         if self.fault is not None and t_rel >= self.fault_at_s:
             if self.fault == "stop":
                 return
-            st = self.model.state(self.seq, stamp_us, clock, moving)
-            st = PlatformState(**{**st.__dict__, "pos_ned": np.array([math.nan, 0.0, 0.0])})
+            data = faulty(self.model.state(self.seq, stamp_us, clock, moving), self.fault)
         else:
-            st = self.model.state(self.seq, stamp_us, clock, moving)
-        self.pub.put(st.encode())
+            data = self.model.state(self.seq, stamp_us, clock, moving).encode()
+        self.pub.put(data)
         self.seq += 1
 
     def _on_clock(self, sample: zenoh.Sample) -> None:

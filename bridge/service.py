@@ -44,7 +44,7 @@ import numpy as np
 from bridge import setpoints as sp
 from bridge.frames import CommonFrame, ned_to_paper
 from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
-from bridge.platform import PlatformFeed, SimClock, finite_state
+from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from guidance.controller import Guidance
 from guidance.engagement import relative_state, wrap
@@ -88,6 +88,10 @@ class MissionConfig:
     telemetry_timeout_s: float = 0.3
     platform_timeout_s: float = 0.3
     platform_period_s: float = 0.02
+    # feed rules (bridge.platform.FeedRules): implausible platform messages are dropped
+    platform_max_speed_mps: float = 40.0
+    platform_max_accel_mps2: float = 20.0
+    platform_future_tolerance_s: float = 0.2
     link_tolerance_m: float = 0.5
     geofence_m: float = 1000.0
     ceiling_m: float = 120.0
@@ -120,6 +124,8 @@ class MissionConfig:
             "descent_mps",
             "telemetry_timeout_s",
             "platform_timeout_s",
+            "platform_max_speed_mps",
+            "platform_max_accel_mps2",
             "link_tolerance_m",
             "geofence_m",
             "ceiling_m",
@@ -127,12 +133,23 @@ class MissionConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        v = self.platform_future_tolerance_s
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
         if self.altitude_m >= self.ceiling_m:
             raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
 
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def feed_rules(self) -> FeedRules:
+        return FeedRules(
+            self.platform_max_speed_mps,
+            self.platform_max_accel_mps2,
+            self.platform_future_tolerance_s,
+        )
 
     @property
     def r_terminal(self) -> float:
@@ -214,6 +231,9 @@ class Mission:
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
         for link in self.links:
             link.on_message = self._telemetry
+        feed.rules = cfg.feed_rules
+        if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
+            feed.sim_now_us = self.platform_now_us
 
     # ------------------------------------------------------------------ logging
 
@@ -383,7 +403,7 @@ class Mission:
         assert self.frame is not None
         st = self.feed.latest
         if st is None:
-            raise SafetyStop("platform: no state received")
+            raise SafetyStop("platform: no state received" + self.feed.drop_note())
         if not finite_state(st):
             raise SafetyStop(f"platform: non-finite state (seq {st.seq})")
         fix = self.feed.fix(self.frame, self.platform_now_us())
@@ -391,6 +411,7 @@ class Mission:
         if fix.age_s > self.cfg.platform_timeout_s:
             raise SafetyStop(
                 f"platform: state {fix.age_s:.3f} s old (timeout {self.cfg.platform_timeout_s} s)"
+                + self.feed.drop_note()
             )
         return fix.pos, fix.vel, fix.acc
 
@@ -414,7 +435,8 @@ class Mission:
                 missing = [link.name for link in self.links if link.kin is None]
                 if self.feed.latest is None:
                     missing.append("platform")
-                raise SafetyStop(f"preflight: no state from {', '.join(missing)}")
+                note = self.feed.drop_note() if self.feed.latest is None else ""
+                raise SafetyStop(f"preflight: no state from {', '.join(missing)}{note}")
             wait_readable(list(self.links), 0.02)
         if cfg.lockstep:
             self.feed.wait_for(self._platform_min_stamp(), 1.0)
@@ -1093,6 +1115,8 @@ class Mission:
                 "signing": {link.name: link.signing_counts() for link in self.links},
                 "rx_dropped": {link.name: link.bad_count for link in self.links},
                 "rx_stale": {link.name: link.stale_count for link in self.links},
+                "rx_implausible": {link.name: dict(link.implausible) for link in self.links},
+                "platform_feed": self.feed.counts(),
                 "events": self.events,
             }
         )

@@ -44,10 +44,22 @@ def test_platform_publisher_dies(tmp_path):
     _check_hold(fl, "platform: state", T_FAULT - 0.02, 0.3)
 
 
-def test_nan_platform_state(tmp_path):
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [("nan", "non_finite"), ("speed", "speed"), ("future", "future"), ("seq", "seq"),
+     ("version", "version")],
+)  # fmt: skip
+def test_platform_messages_breaking_a_feed_rule(tmp_path, fault, reason):
+    """From T_FAULT every message breaks one rule: each is dropped and counted, the last
+    good state stays in use and ages, and the stale feed ends in the normal hold."""
     case = case_of(STATIONARY, "thetaL-90")
-    fl = fly_in_process(case, tmp_path, platform_fault="nan", platform_fault_at_s=T_FAULT)
-    _check_hold(fl, "platform: non-finite", T_FAULT, 0.0)
+    fl = fly_in_process(case, tmp_path, platform_fault=fault, platform_fault_at_s=T_FAULT)
+    _check_hold(fl, "platform: state", T_FAULT - 0.02, 0.3)
+    assert f"dropped since the last good one ({reason} " in fl.outcome.reason
+    feed = fl.outcome.summary["platform_feed"]
+    assert set(feed["dropped"]) == {reason}, feed
+    assert feed["dropped"][reason] >= 10  # 50 Hz over the 0.3 s timeout
+    assert feed["accepted"] >= 0.9 * T_FAULT * 50
 
 
 def test_sigint_mid_flight(tmp_path):
