@@ -148,7 +148,7 @@ def tune_baseline(
             raise ValueError(f"{key}: grid {grid} leaves SPEC section 6's range [{lo}, {hi}]")
     angles = [c.with_law("baseline") for c in scenario.cases]
     cases = [replace(c, sim=replace(c.sim, t_max=TUNING_T_MAX_S))
-             for c in angles + tuning_cases(angles[0])]  # fmt: skip
+             for c in angles + tuning_cases(angles[0], TUNING_SEED, TUNING_RUNS)]  # fmt: skip
     t0 = time.perf_counter()
     evaluated: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None

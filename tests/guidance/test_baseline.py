@@ -167,3 +167,21 @@ def test_tuned_baseline_succeeds_on_the_angles_and_tuning_set(stationary) -> Non
     cases = angles + compare.tuning_cases(angles[0])
     for res in simulate_batch(cases):
         assert failure_reasons(res.summary, compare.TOLERANCES) == [], res.summary["case"]
+
+
+def test_tune_baseline_picks_the_best_succeeding_gains(stationary, monkeypatch) -> None:
+    """The search on a two-point grid: deterministic, inside the grid, the best evaluated."""
+    monkeypatch.setattr(compare, "GRID_RANGE", {"c1": (0.8,), "k1": (1.0,), "q1": (4.0, 8.0)})
+    monkeypatch.setattr(compare, "GRID_LOS", {"c2": (1.0,), "k2": (0.2,), "q2": (1.0,)})
+    monkeypatch.setattr(compare, "TUNING_RUNS", 2)
+    messages: list[str] = []
+    t = compare.tune_baseline(stationary, progress=messages.append)
+    assert [e["stage"] for e in t.evaluated] == [1, 1, 2]  # stage 3 would repeat stage 1
+    assert len(messages) == 2
+    ok = [e for e in t.evaluated if e["mean_t_land_s"] is not None]
+    assert ok and t.best["mean_t_land_s"] == min(e["mean_t_land_s"] for e in ok)
+    assert t.gains.q1 in (4.0, 8.0) and t.gains.c1 == 0.8
+    assert compare.parse_gains(compare.gains_toml(t), "tuned") == t.gains
+    monkeypatch.setattr(compare, "GRID_LOS", {"c2": (9.0,), "k2": (0.2,), "q2": (1.0,)})
+    with pytest.raises(ValueError, match=r"c2: grid \(9.0,\) leaves SPEC section 6's range"):
+        compare.tune_baseline(stationary)
