@@ -9,6 +9,10 @@ telemetry.jsonl, series.npz, engagement.rrd) and prints the landing report.
 `--signing-key FILE` signs everything sent (MAVLink 2); `--require-signed-telemetry` also
 drops telemetry without a valid signature (counted in summary.json `signing`; the stale
 telemetry then ends in the normal safety hold). The key is never logged or recorded.
+
+`--zenoh-config FILE` (json5; e.g. docs/zenoh-security.md's TLS/ACL bridge block) replaces
+the endpoint options; it is refused if it turns scouting on or leaves loopback without
+`--allow-remote` (bridge/zenoh_file.py).
 """
 
 from __future__ import annotations
@@ -20,11 +24,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, open_session
 from bridge.recorder import Recorder
 from bridge.service import Mission, MissionConfig, Outcome
+from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import Case, ScenarioError, load_scenario
 
 DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
@@ -108,6 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--platform-key", default=DEFAULT_KEY)
     p.add_argument("--zenoh-listen", action="append", default=None, metavar="ENDPOINT")
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    add_zenoh_config_arguments(p)
     p.add_argument(
         "--lockstep",
         action="store_true",
@@ -177,6 +185,7 @@ def fly(
     log: Any = print,
     signing_key: bytes | None = None,
     require_signed: bool = False,
+    zenoh_conf: zenoh.Config | None = None,
 ) -> Outcome:
     """Open the links, the Zenoh session and the recorder; run one mission; close all.
 
@@ -186,7 +195,7 @@ def fly(
     if signing_key is not None:
         for i, link in enumerate((link_a, link_b)):
             link.enable_signing(signing_key, require_signed, link_id=i)
-    session = open_session(listen, connect)
+    session = open_session(listen, connect, zenoh_conf)
     feed = PlatformFeed(session, key)
     clock = SimClock(session) if cfg.lockstep else None
     rec = Recorder(out / "engagement.rrd" if rrd else None, spawn=spawn, connect=viewer)
@@ -261,6 +270,10 @@ def run(args: argparse.Namespace) -> int:
         case = load_case(args.scenario, args.case, args.law)
         cfg = mission_config(args, case)
         key, require = signing_from_args(args)
+        zconf = zenoh_config_from_args(
+            args,
+            {"--zenoh-listen": args.zenoh_listen, "--zenoh-connect": args.zenoh_connect},
+        )
         out = run_dir(args.out, args.force)
     except (ScenarioError, ValueError, OutputExistsError) as exc:
         print(f"tandem fly: {exc}", file=sys.stderr)
@@ -279,6 +292,7 @@ def run(args: argparse.Namespace) -> int:
         viewer=args.connect,
         signing_key=key,
         require_signed=require,
+        zenoh_conf=zconf,
     )
     print(report(outcome, out))
     return 0 if outcome.delivered else 1

@@ -4,7 +4,9 @@ Stationary, one of the paper's maneuvers M1-M5, any scenario case, or a TOML pro
 (`bridge.platform_sim`). By default it connects to the bridge's endpoint
 tcp/127.0.0.1:7447 (peer mode, scouting off); --listen makes it the listening side.
 --clock follows a lockstep mission's clock instead of the wall clock. Prints `READY` once
-the session is open; runs until SIGINT/SIGTERM or --duration.
+the session is open; runs until SIGINT/SIGTERM or --duration. `--zenoh-config FILE`
+(json5, e.g. docs/zenoh-security.md's TLS/ACL platform block) replaces --connect/--listen,
+checked as for `tandem fly` (bridge/zenoh_file.py; `--allow-remote` to leave loopback).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 from bridge.frames import Geodetic
 from bridge.platform import CLOCK_KEY, DEFAULT_KEY, open_session
 from bridge.platform_sim import DEFAULT_ORIGIN, FAULTS, PlatformPublisher, Profile, load_profile
+from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import ScenarioError, load_scenario
 
 MANEUVERING = "scenarios/paper-maneuvering.toml"
@@ -57,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447)",
     )
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    add_zenoh_config_arguments(p)
     p.add_argument(
         "--clock",
         nargs="?",
@@ -89,8 +93,9 @@ def build_profile(args: argparse.Namespace) -> Profile:
 def run(args: argparse.Namespace) -> int:
     try:
         profile = build_profile(args)
+        zconf = zenoh_config_from_args(args, {"--connect": args.connect, "--listen": args.listen})
         connect = args.connect if args.connect is not None else ["tcp/127.0.0.1:7447"]
-        session = open_session(args.listen, connect)
+        session = open_session(args.listen, connect, zconf)
     except (ScenarioError, ValueError) as exc:
         print(f"tandem platform: {exc}", file=sys.stderr)
         return 2

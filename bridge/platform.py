@@ -208,8 +208,13 @@ def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = No
 
 
 def open_session(
-    listen: list[str] | None = None, connect: list[str] | None = None
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    config: zenoh.Config | None = None,
 ) -> zenoh.Session:
+    """A peer session on `listen`/`connect`, or on `config` (`bridge.zenoh_file`) as is."""
+    if config is not None:
+        return zenoh.open(config)
     for ep in [*(listen or []), *(connect or [])]:
         if "/" not in ep:
             raise ValueError(f"zenoh endpoint {ep!r}: must look like tcp/127.0.0.1:7447")
