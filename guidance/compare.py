@@ -414,7 +414,9 @@ def markdown_report(cmp: Comparison) -> str:
         lines.append("")
         for label, xs in by_metric.items():
             detail = "; ".join(
-                f"{x['case']}: paper {_fmt(x['paper'], x['metric'])} vs baseline "
+                f"{x['case']}: both never (tie)"
+                if x["paper"] is None and x["baseline"] is None
+                else f"{x['case']}: paper {_fmt(x['paper'], x['metric'])} vs baseline "
                 f"{_fmt(x['baseline'], x['metric'])} {x['unit']}"
                 for x in xs
             )

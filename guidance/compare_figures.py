@@ -102,7 +102,8 @@ def trajectories_figure(cmp: Comparison) -> Figure:
     for law in COMPARED:
         for j, res in enumerate(cmp.results[law]):
             s = res.series
-            ax.plot(s["y_u"], s["x_u"], color=COLORS[law], ls=_STYLES[j % len(_STYLES)], lw=1.1,
+            lw = 2.4 if law == "paper" else 1.1  # paper under smooth: they overlap far out
+            ax.plot(s["y_u"], s["x_u"], color=COLORS[law], ls=_STYLES[j % len(_STYLES)], lw=lw,
                     label=f"{law} {cmp.angles_deg[j]:g} deg")  # fmt: skip
     ax.plot(0.0, 0.0, "ks", ms=6)
     ax.set_xlabel("Y = East [m]")
