@@ -28,7 +28,7 @@ import zenoh
 
 from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
-from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, open_session
+from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, check_endpoints, open_session
 from bridge.recorder import Recorder
 from bridge.service import Mission, MissionConfig, Outcome
 from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
@@ -274,6 +274,7 @@ def run(args: argparse.Namespace) -> int:
             args,
             {"--zenoh-listen": args.zenoh_listen, "--zenoh-connect": args.zenoh_connect},
         )
+        check_endpoints(args.zenoh_listen, args.zenoh_connect)
         out = run_dir(args.out, args.force)
     except (ScenarioError, ValueError, OutputExistsError) as exc:
         print(f"tandem fly: {exc}", file=sys.stderr)

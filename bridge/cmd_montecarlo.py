@@ -176,6 +176,10 @@ def run_compare_cmd(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
+        if any(c.kind != "stationary" for c in scenario.cases):
+            raise ValueError(f"{args.scenario}: kind: the comparison is on a stationary platform")
+        if args.workers < 1:
+            raise ValueError(f"--workers: must be >= 1 (got {args.workers})")
         out = run_dir(args.out, args.force)
         if args.tune:
             print("tuning the baseline (grid search, SPEC section 6) ...")

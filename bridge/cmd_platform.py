@@ -31,9 +31,23 @@ STATIONARY = "scenarios/paper-stationary.toml"
 def _origin(text: str) -> Geodetic:
     try:
         lat, lon, alt = (float(x) for x in text.split(","))
-        return Geodetic(lat, lon, alt)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--origin {text!r}: {exc}") from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON,ALT") from None
+    if not (all(map(math.isfinite, (lat, lon, alt))) and abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"{text!r}: needs finite |LAT| <= 90, |LON| <= 180")
+    return Geodetic(lat, lon, alt)
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """ValueError naming the first out-of-range option."""
+    if not (math.isfinite(args.rate) and 0.0 < args.rate <= 1000.0):
+        raise ValueError(f"--rate: must be in (0, 1000] Hz (got {args.rate})")
+    if not math.isfinite(args.deck):
+        raise ValueError(f"--deck: must be finite (got {args.deck})")
+    if not args.duration > 0.0:
+        raise ValueError(f"--duration: must be > 0 s (got {args.duration})")
+    if math.isnan(args.fault_at):
+        raise ValueError("--fault-at: must be a number of seconds (got nan)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -92,6 +106,7 @@ def build_profile(args: argparse.Namespace) -> Profile:
 
 def run(args: argparse.Namespace) -> int:
     try:
+        check_args(args)
         profile = build_profile(args)
         zconf = zenoh_config_from_args(args, {"--connect": args.connect, "--listen": args.listen})
         connect = args.connect if args.connect is not None else ["tcp/127.0.0.1:7447"]

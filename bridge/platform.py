@@ -215,10 +215,16 @@ def open_session(
     """A peer session on `listen`/`connect`, or on `config` (`bridge.zenoh_file`) as is."""
     if config is not None:
         return zenoh.open(config)
-    for ep in [*(listen or []), *(connect or [])]:
-        if "/" not in ep:
-            raise ValueError(f"zenoh endpoint {ep!r}: must look like tcp/127.0.0.1:7447")
+    check_endpoints(listen, connect)
     return zenoh.open(zenoh_config(listen, connect))
+
+
+def check_endpoints(listen: list[str] | None = None, connect: list[str] | None = None) -> None:
+    """ValueError naming an endpoint that is not `proto/address`."""
+    for ep in [*(listen or []), *(connect or [])]:
+        proto, _, addr = ep.partition("/")
+        if not proto or not addr:
+            raise ValueError(f"zenoh endpoint {ep!r}: must look like tcp/127.0.0.1:7447")
 
 
 @dataclass(frozen=True)

@@ -136,6 +136,9 @@ class MissionConfig:
         v = self.platform_future_tolerance_s
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
+        r = self.r_terminal_m
+        if r is not None and not (math.isfinite(r) and r > 0.0):
+            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
         if self.altitude_m >= self.ceiling_m:
             raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
 
