@@ -22,6 +22,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+	$(BIN)/python -m sim_autopilot.bench
+	$(BIN)/python -m benchmarks.fuzz --target emulator --frames 100000
+	$(BIN)/python -m benchmarks.fuzz --target bridge --frames 100000
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
