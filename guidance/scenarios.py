@@ -254,7 +254,11 @@ def _dataclass_from(cls: type, table: _Table, names: dict[str, str] | None = Non
     try:
         return cls(**kwargs)
     except ValueError as exc:
-        raise ScenarioError(f"{table.where}.{exc}") from None
+        msg = str(exc)
+        for key, fname in names.items():  # name the file's key, not the field behind it
+            if key != fname and msg.startswith(f"{fname}:"):
+                msg = key + msg[len(fname) :]
+        raise ScenarioError(f"{table.where}.{msg}") from None
 
 
 def _vec_polar(speed: float, heading_deg: float) -> np.ndarray:
@@ -292,12 +296,10 @@ def _parse_case(raw: dict[str, Any], where: str, scenario: str, top_kind: str) -
     ag.done()
 
     lk = _Table(raw.get("link"), f"{where}.link")
+    length, sigma = lk.num("length_m", 2.0, ">0"), lk.num("sigma", 0.5)
+    xi_d = math.radians(lk.num("xi_d_deg", 90.0))
     try:
-        link = LinkGeometry(
-            L=lk.num("length_m", 2.0, ">0"),
-            sigma=lk.num("sigma", 0.5),
-            xi_d=math.radians(lk.num("xi_d_deg", 90.0)),
-        )
+        link = LinkGeometry(L=length, sigma=sigma, xi_d=xi_d)
     except ValueError as exc:
         raise ScenarioError(f"{where}.link.{exc}") from None
     xi0 = math.radians(lk.num("xi0_deg", 145.0))

@@ -73,6 +73,10 @@ def test_scenario_errors_name_file_field_rule() -> None:
     )
     assert "must be unique" in _err(BASE.replace('"thetaL-90"', '"thetaL-45"'))
     assert "must be finite" in _err(BASE.replace("range_m = 100.0", "range_m = nan"))
+    msg = _err(BASE.replace("length_m = 2.0", "length_m = 0.0"))
+    assert msg == "bad.toml: cases[0].link.length_m: must be > 0 (got 0.0)"
+    msg = _err(BASE.replace("v_max_mps = 25.0", "v_max_mps = 0.0"))
+    assert msg == "bad.toml: cases[0].limits.v_max_mps: must be > 0 (got 0.0)"
     with pytest.raises(ScenarioError, match="cannot read"):
         load_scenario(ROOT / "scenarios" / "does-not-exist.toml")
 
