@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -120,9 +121,17 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
             if not 0 <= i < n:
                 raise ValueError(f"--param {item!r}: vehicle index out of range")
             params[i][name] = float(value)
+    if args.seed < 0:
+        raise ValueError(f"--seed: must be >= 0 (got {args.seed})")
+    if not (math.isfinite(args.altitude) and args.altitude > 0.0):
+        raise ValueError(f"--altitude: must be finite and > 0 (got {args.altitude})")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration: must be finite and > 0 (got {args.duration})")
     origins: dict[int, Origin] = {}
     for item in args.vehicle_origin:
         who, _, text = item.partition(":")
+        if not who.isdigit() or not 0 <= int(who) < n:
+            raise ValueError(f"--vehicle-origin {item!r}: vehicle index must be in [0, {n - 1}]")
         origins[int(who)] = _origin(text)
     L = args.link_length if args.link_length is not None else 2.0
     binds = args.bind_ports or [args.bind_base + i for i in range(n)]

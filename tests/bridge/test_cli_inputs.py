@@ -217,6 +217,15 @@ CASES: list[tuple[str, list[str], tuple[str, ...], str]] = [
     ),
     ("emulate-param-name", ["emulate", "--param", "NOPE=1"], ("unknown parameter 'NOPE'",), ""),
     ("emulate-dt", ["emulate", "--dt", "0"], ("dt_s: must be a whole number of ms",), ""),
+    ("emulate-seed", ["emulate", "--seed", "-1"], ("--seed: must be >= 0",), ""),
+    ("emulate-altitude", ["emulate", "--altitude", "-1"], ("--altitude: must be finite",), ""),
+    ("emulate-duration", ["emulate", "--duration", "-1"], ("--duration: must be finite",), ""),
+    (
+        "emulate-vehicle-origin",
+        ["emulate", "--vehicle-origin", "5:47,8,400"],
+        ("--vehicle-origin", "vehicle index must be in [0, 1]"),
+        "",
+    ),
     (
         "emulate-signing",
         ["emulate", "--require-signing"],
