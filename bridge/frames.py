@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-EARTH_RADIUS_M = 6371000.0  # PX4 CONSTANTS_RADIUS_OF_EARTH
+from guidance import geodesy
 
 
 @dataclass(frozen=True)
@@ -48,30 +48,13 @@ class Geodetic:
 
 
 def project(origin: Geodetic, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-    """(north, east) in metres of (lat, lon) from `origin` (azimuthal equidistant)."""
-    lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
-    cos_dlon = math.cos(lon - lon0)
-    arg = math.sin(lat0) * sin_lat + math.cos(lat0) * cos_lat * cos_dlon
-    c = math.acos(max(-1.0, min(1.0, arg)))
-    k = 1.0 if abs(c) < 1e-12 else c / math.sin(c)
-    north = k * (math.cos(lat0) * sin_lat - math.sin(lat0) * cos_lat * cos_dlon) * EARTH_RADIUS_M
-    east = k * cos_lat * math.sin(lon - lon0) * EARTH_RADIUS_M
-    return north, east
+    """(north, east) in metres of (lat, lon) from `origin` (`guidance.geodesy.project`)."""
+    return geodesy.project(origin.lat_deg, origin.lon_deg, lat_deg, lon_deg)
 
 
 def reproject(origin: Geodetic, north: float, east: float) -> tuple[float, float]:
     """(lat, lon) in degrees of the point (north, east) metres from `origin`."""
-    lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
-    x, y = north / EARTH_RADIUS_M, east / EARTH_RADIUS_M
-    c = math.hypot(x, y)
-    if c < 1e-15:
-        return origin.lat_deg, origin.lon_deg
-    sin_c, cos_c = math.sin(c), math.cos(c)
-    lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
-    lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
-    return math.degrees(lat), math.degrees(lon)
+    return geodesy.reproject(origin.lat_deg, origin.lon_deg, north, east)
 
 
 @dataclass(frozen=True)

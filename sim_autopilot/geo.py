@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-EARTH_RADIUS_M = 6371000.0  # PX4 CONSTANTS_RADIUS_OF_EARTH
+from guidance import geodesy
 
 
 @dataclass(frozen=True)
@@ -37,32 +37,10 @@ DEFAULT_ORIGIN = Origin(47.397742, 8.545594, 488.0)
 
 
 def project(origin: Origin, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-    """North, east [m] of (lat, lon) from the origin."""
-    lat0 = math.radians(origin.lat_deg)
-    lon0 = math.radians(origin.lon_deg)
-    lat = math.radians(lat_deg)
-    lon = math.radians(lon_deg)
-    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
-    cos_d_lon = math.cos(lon - lon0)
-    arg = math.sin(lat0) * sin_lat + math.cos(lat0) * cos_lat * cos_d_lon
-    arg = max(-1.0, min(1.0, arg))
-    c = math.acos(arg)
-    k = 1.0 if abs(c) < 1e-12 else c / math.sin(c)
-    north = k * (math.cos(lat0) * sin_lat - math.sin(lat0) * cos_lat * cos_d_lon) * EARTH_RADIUS_M
-    east = k * cos_lat * math.sin(lon - lon0) * EARTH_RADIUS_M
-    return north, east
+    """(north, east) in metres of (lat, lon) from `origin` (`guidance.geodesy.project`)."""
+    return geodesy.project(origin.lat_deg, origin.lon_deg, lat_deg, lon_deg)
 
 
 def reproject(origin: Origin, north: float, east: float) -> tuple[float, float]:
-    """Latitude, longitude [deg] of the point north, east [m] from the origin."""
-    lat0 = math.radians(origin.lat_deg)
-    lon0 = math.radians(origin.lon_deg)
-    x = north / EARTH_RADIUS_M
-    y = east / EARTH_RADIUS_M
-    c = math.hypot(x, y)
-    if c < 1e-15:
-        return origin.lat_deg, origin.lon_deg
-    sin_c, cos_c = math.sin(c), math.cos(c)
-    lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
-    lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
-    return math.degrees(lat), math.degrees(lon)
+    """(lat, lon) in degrees of the point (north, east) metres from `origin`."""
+    return geodesy.reproject(origin.lat_deg, origin.lon_deg, north, east)
