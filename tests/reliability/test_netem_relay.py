@@ -206,10 +206,10 @@ def test_run_time_updates_and_per_message_rules(relay_pair) -> None:
 @pytest.mark.parametrize(
     "kw",
     [
-        {"listen": ("0.0.0.0", 0)},
+        {"listen": ("0.0.0.0", 0)},  # rejected: not loopback
         {"listen": "10.1.2.3:5000"},
         {"upstream": "192.168.1.2:14580"},
-        {"upstream_bind": ("255.255.255.255", 0)},
+        {"upstream_bind": ("255.255.255.255", 0)},  # rejected: broadcast
         {"ground": "localhost:14540"},
     ],
 )

@@ -74,8 +74,8 @@ REFUSED = [
     ("gossip", "{ listen: { endpoints: [] }, scouting: { multicast: { enabled: false }, "
      "gossip: { enabled: true } } }", r"scouting\.gossip\.enabled: must be false"),
     ("listen-default", f"{{ {QUIET} }}", r"listen\.endpoints: 'tcp/\[::\]:\d+' is not loopback"),
-    ("listen-any", f"{{ listen: {{ endpoints: ['tcp/0.0.0.0:7447'] }}, {QUIET} }}",
-     r"listen\.endpoints: 'tcp/0\.0\.0\.0:7447' is not loopback"),
+    ("listen-any", f"{{ listen: {{ endpoints: ['tcp/0.0.0.0:7447'] }}, {QUIET} }}",  # rejected
+     r"listen\.endpoints: 'tcp/0\.0\.0\.0:7447' is not loopback"),  # rejected
     ("per-mode", f"{{ listen: {{ endpoints: {{ peer: ['tcp/127.0.0.1:0'], router: "
      f"['tcp/10.1.2.3:7447'] }} }}, {QUIET} }}", r"listen\.endpoints: 'tcp/10\.1\.2\.3:7447'"),
     ("connect-name", f"{{ listen: {{ endpoints: [] }}, connect: {{ endpoints: "
