@@ -54,6 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"fuzz: telemetry {s['telemetry_hz']} Hz under load ({s['telemetry_idle_hz']} Hz "
           f"idle); a valid command answered after: {s['answers_after']}")  # fmt: skip
+    return _finish(s, args)
+
+
+def _finish(s: dict, args: argparse.Namespace) -> int:
+    """Print every finding with the (seed, index) that reproduces it; exit 1 if any."""
     for f in s["findings"]:
         print(f"FINDING seed={f['seed']} index={f['index']} kind={f['kind']} "
               f"path={f['path']}: {f['what']}")  # fmt: skip
@@ -80,14 +85,7 @@ def bridge_main(args: argparse.Namespace) -> int:
     print("fuzz: by kind " + ", ".join(f"{k} {v}" for k, v in s["by_kind"].items()))
     print(f"fuzz: memory growth (tracemalloc, per traced window) {s['memory_growth_bytes']} B")
     print(f"fuzz: platform feed {s['platform_feed']}")
-    for f in s["findings"]:
-        print(f"FINDING seed={f['seed']} index={f['index']} kind={f['kind']} "
-              f"path={f['path']}: {f['what']}")  # fmt: skip
-    print(f"fuzz: {len(s['findings'])} finding(s)")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(s, fh, indent=1)
-    return 1 if s["findings"] else 0
+    return _finish(s, args)
 
 
 if __name__ == "__main__":

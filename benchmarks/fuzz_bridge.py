@@ -46,7 +46,16 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as M  # noqa: N812 - as in fuzz_mavlink
 
-from benchmarks.fuzz_mavlink import BAD, SIGNED, Case, Finding, FuzzReport, _payload, v2_frame
+from benchmarks.fuzz_mavlink import (
+    BAD,
+    SIGNED,
+    Case,
+    Finding,
+    FuzzReport,
+    _payload,
+    junk_frames,
+    v2_frame,
+)
 from bridge.frames import Geodetic
 from bridge.links import AutopilotLink
 from bridge.platform import (
@@ -216,15 +225,7 @@ def telemetry_case(seed: int, index: int, link: str = "link") -> Case:
 
 def telemetry_collision(case: Case) -> bool:
     """Junk that holds a valid frame a link would take (CRC luck): not judged."""
-    if case.kind not in ("random", "bitflip", "truncated", "oversized_datagram"):
-        return False
-    p = M.MAVLink(None)
-    p.robust_parsing = True
-    try:
-        msgs = p.parse_buffer(case.data) or []
-    except Exception:
-        return False
-    return any(m.get_type() in HANDLED for m in msgs)
+    return any(m.get_type() in HANDLED for m in junk_frames(case))
 
 
 def link_digest(link: AutopilotLink) -> tuple[Any, ...]:

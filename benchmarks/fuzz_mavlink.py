@@ -290,17 +290,22 @@ def signed_ok_case(seed: int, index: int, sysid: int = 1) -> Case:
     return Case(seed, index, "signed_ok", data, must_reject=False)
 
 
-def oracle_collision(case: Case) -> bool:
-    """True when bytes meant to be junk contain a valid state-changing frame (CRC luck)."""
+def junk_frames(case: Case) -> list[Any]:
+    """The valid frames hidden in a junk case's bytes by CRC luck ([] for crafted kinds)."""
     if case.kind not in ("random", "bitflip", "truncated", "oversized_datagram"):
-        return False
+        return []
     p = M.MAVLink(None)
     p.robust_parsing = True
     try:
         msgs = p.parse_buffer(case.data) or []
     except Exception:
-        return False
-    return any(m.get_type() != "BAD_DATA" and m.get_msgId() in STATE_CHANGING for m in msgs)
+        return []
+    return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+
+def oracle_collision(case: Case) -> bool:
+    """True when bytes meant to be junk contain a valid state-changing frame (CRC luck)."""
+    return any(m.get_msgId() in STATE_CHANGING for m in junk_frames(case))
 
 
 # -- the emulator side ------------------------------------------------------------------
