@@ -151,11 +151,25 @@ def load_profile(path: str | Path) -> Profile:
     )
 
 
-class PlatformModel:
-    """The profile's motion, advanced in fixed 10 ms RK4 steps."""
+# motion faults: the platform itself does something its profile did not say (a truck
+# braking hard, swerving to dodge): the messages stay well-formed and true
+MOTION_FAULTS = ("brake", "swerve")
+BRAKE_MPS2 = 6.0  # to a standstill
+SWERVE_MPS2 = 5.0  # lateral, to the left ...
+SWERVE_S = 1.0  # ... for this long, then straight on
 
-    def __init__(self, profile: Profile) -> None:
+
+class PlatformModel:
+    """The profile's motion, advanced in fixed 10 ms RK4 steps; a motion fault
+    (`MOTION_FAULTS`) from `fault_at_s` on overrides the profile's maneuver."""
+
+    def __init__(
+        self, profile: Profile, fault: str | None = None, fault_at_s: float = math.inf
+    ) -> None:
+        if fault is not None and fault not in MOTION_FAULTS:
+            raise ValueError(f"fault: must be one of {MOTION_FAULTS} (got {fault!r})")
         self.profile = profile
+        self.fault, self.fault_at_s = fault, fault_at_s
         self.reset()
 
     def reset(self) -> None:
@@ -163,8 +177,15 @@ class PlatformModel:
         self.k = 0
         self.p = self.profile.p0.copy()
         self.v = self.profile.v0.copy()
+        self.stopped = False  # braked to a standstill
 
     def maneuver(self) -> Maneuver:
+        if self.fault is not None and self.t >= self.fault_at_s - 1e-9:
+            if self.fault == "brake":
+                return Maneuver(0.0, 0.0 if self.stopped else -BRAKE_MPS2, math.inf)
+            if self.t < self.fault_at_s + SWERVE_S - 1e-9:
+                return Maneuver(SWERVE_MPS2, 0.0, math.inf)
+            return Maneuver(0.0, 0.0, math.inf)
         t_end = 0.0
         for s in self.profile.segments:
             t_end += s.duration_s
@@ -175,6 +196,15 @@ class PlatformModel:
     def advance_to(self, t: float) -> None:
         while self.t < t - 1e-9:
             m = self.maneuver()
+            if self.fault == "brake" and m.longitudinal < 0.0:
+                speed = float(np.hypot(*self.v))
+                if speed <= -m.longitudinal * STEP_S:  # stops within this step: stay stopped
+                    self.p = self.p + 0.5 * self.v * (speed / -m.longitudinal)
+                    self.v = np.zeros(2)
+                    self.stopped = True
+                    self.k += 1
+                    self.t = self.k * STEP_S
+                    continue
             px, py, vx, vy = rk4_step(self.p[0], self.p[1], self.v[0], self.v[1], m, STEP_S)
             self.p = np.array([float(px), float(py)])
             self.v = np.array([float(vx), float(vy)])
@@ -204,8 +234,10 @@ class PlatformModel:
 
 
 # faults a publisher can inject from `fault_at_s` on (tests, `tandem platform --fault`):
-# stop publishing, or publish messages the bridge's feed rules must drop
-FAULTS = ("nan", "stop", "speed", "accel", "future", "seq", "version")
+# stop publishing, publish messages the bridge's feed rules must drop, or move otherwise
+# than the profile says (MOTION_FAULTS; `PlatformPublisher.trigger` starts one at once)
+MESSAGE_FAULTS = ("nan", "stop", "speed", "accel", "future", "seq", "version")
+FAULTS = MESSAGE_FAULTS + MOTION_FAULTS
 
 
 def faulty(st: PlatformState, fault: str) -> bytes:
@@ -244,7 +276,8 @@ class PlatformPublisher:
             raise ValueError(f"rate_hz: must be > 0 (got {rate_hz})")
         if fault is not None and fault not in FAULTS:
             raise ValueError(f"fault: must be one of {FAULTS} (got {fault!r})")
-        self.model = PlatformModel(profile)
+        motion = fault if fault in MOTION_FAULTS else None
+        self.model = PlatformModel(profile, motion, fault_at_s if motion else math.inf)
         self.period_us = round(1e6 / rate_hz)
         self.pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
         self.seq = 0
@@ -255,8 +288,17 @@ class PlatformPublisher:
         if clock_key is not None:
             self._sub = session.declare_subscriber(clock_key, self._on_clock)
 
+    def trigger(self, fault: str) -> None:
+        """Start motion fault `fault` now (at the model's current time): a test watching
+        the vehicles (e.g. within 1 m of the deck) calls this from its own thread."""
+        if fault not in MOTION_FAULTS:
+            raise ValueError(f"fault: must be one of {MOTION_FAULTS} (got {fault!r})")
+        self.fault = fault
+        self.model.fault, self.model.fault_at_s = fault, self.model.t
+        self.fault_at_s = self.model.t
+
     def _publish(self, t_rel: float, stamp_us: int, clock: int, moving: bool) -> None:
-        if self.fault is not None and t_rel >= self.fault_at_s:
+        if self.fault in MESSAGE_FAULTS and t_rel >= self.fault_at_s:
             if self.fault == "stop":
                 return
             data = faulty(self.model.state(self.seq, stamp_us, clock, moving), self.fault)

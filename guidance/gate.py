@@ -1,0 +1,293 @@
+"""The terminal gate: may the formation descend onto the platform now? And the go-around.
+
+The paper's guidance ends at the landing radius r_land (its laws are singular at r = 0);
+beyond the paper, the descent onto the deck is allowed only while every check holds
+(`evaluate`), re-checked every cycle of the descent:
+
+    soft          relative speed |v_P - v_U| under the soft limit (SPEC: 0.2 m/s)
+    range         r = |p_P - p_U| under the gate radius (entry) / the abort radius (descent)
+    landing_angle U's heading against the landing direction (theta_L for a stationary
+                  platform, the platform's heading for a moving one) under 1 deg; judged
+                  where a heading exists (|v_U| above `min_heading_speed`), and on a
+                  stationary platform at entry only (over the deck U is at rest)
+    link          the link angle xi against xi_d under 1 deg (SPEC 5)
+    los           the LOS error rho under its tolerance: stationary platform, entry only
+    fresh         every state (A, B, platform) younger than `fresh_s`: a descent is never
+                  flown on a state the safety timeout would still accept but is old
+
+`TerminalGate` is the decision logic around it (pure: times and verdicts come in,
+decisions go out). Phases:
+
+    ALIGN    at the mission height over the platform, tracking it; descend when every
+             entry check holds (that starts an attempt)
+    DESCEND  every cycle every descent check; one fails -> the attempt is abandoned with
+             that reason -> CLIMB (a go-around); contact -> CONTACT
+    CLIMB    back to the mission height, still tracking; there -> ALIGN (a retry), or
+             GIVE_UP once `max_attempts` were flown or the time budget is spent
+    GIVE_UP  the caller ends in a commanded hold away from the deck, with the reason
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+ALIGN, DESCEND, CLIMB, CONTACT, GIVE_UP = "ALIGN", "DESCEND", "CLIMB", "CONTACT", "GIVE_UP"
+CHECKS = ("soft", "range", "landing_angle", "link", "los", "fresh")
+
+
+@dataclass(frozen=True)
+class GateLimits:
+    """Tolerances of the gate (SI units, degrees for angles)."""
+
+    soft_speed: float = 0.2  # m/s, SPEC's soft landing
+    r_gate: float = 0.1  # m: descent may start inside this range
+    r_abort: float = 0.3  # m: a descent is abandoned outside this range
+    angle_tol_deg: float = 1.0  # landing angle (SPEC 5)
+    link_tol_deg: float = 1.0  # link angle (SPEC 5)
+    los_tol_deg: float = 0.5  # LOS error, stationary
+    fresh_s: float = 0.2  # s: every state younger than this
+    entry_margin: float = 0.8  # entry needs v_rel < entry_margin * soft_speed
+    min_heading_speed: float = 0.5  # m/s: below it U has no heading to judge
+
+    def __post_init__(self) -> None:
+        for name in (
+            "soft_speed",
+            "r_gate",
+            "r_abort",
+            "angle_tol_deg",
+            "link_tol_deg",
+            "los_tol_deg",
+            "fresh_s",
+            "min_heading_speed",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        if not (0.0 < self.entry_margin <= 1.0):
+            raise ValueError(f"entry_margin: must be in (0, 1] (got {self.entry_margin!r})")
+        if self.r_abort < self.r_gate:
+            raise ValueError(f"r_abort: must be >= r_gate ({self.r_gate}) (got {self.r_abort})")
+
+
+@dataclass(frozen=True)
+class GateState:
+    """What the gate judges, from the states predicted to the same instant."""
+
+    r: float  # m, range U -> P
+    v_rel: float  # m/s, |v_P - v_U|
+    speed_u: float  # m/s, |v_U|
+    landing_angle_err_deg: float  # U's heading against the landing direction
+    link_err_deg: float  # xi - xi_d
+    los_err_deg: float | None  # rho; None on a moving platform
+    ages_s: dict[str, float]  # "A", "B", "platform" -> age of the state used
+    stationary: bool
+
+
+@dataclass(frozen=True)
+class Verdict:
+    checks: dict[str, bool]
+    detail: dict[str, str]  # failed check -> why, in words
+
+    @property
+    def ok(self) -> bool:
+        return all(self.checks.values())
+
+    @property
+    def failed(self) -> list[str]:
+        return [k for k, ok in self.checks.items() if not ok]
+
+    def reason(self) -> str:
+        return "; ".join(self.detail[k] for k in self.failed)
+
+
+def evaluate(s: GateState, lim: GateLimits, descent: bool) -> Verdict:
+    """Every check of the gate (module docstring); `descent`: re-check during the descent
+    (abort radius, the full soft limit) rather than entry (gate radius, with margin)."""
+    checks: dict[str, bool] = {}
+    detail: dict[str, str] = {}
+
+    def put(name: str, ok: bool, why: str) -> None:
+        checks[name] = bool(ok)
+        if not ok:
+            detail[name] = why
+
+    v_lim = lim.soft_speed if descent else lim.entry_margin * lim.soft_speed
+    put("soft", s.v_rel < v_lim, f"v_rel {s.v_rel:.3f} m/s >= {v_lim:.3f} m/s")
+    r_lim = lim.r_abort if descent else lim.r_gate
+    put("range", s.r < r_lim, f"range {s.r:.3f} m >= {r_lim:.3f} m")
+    judge_heading = s.speed_u >= lim.min_heading_speed and not (descent and s.stationary)
+    a = s.landing_angle_err_deg
+    put(
+        "landing_angle",
+        not judge_heading or abs(a) < lim.angle_tol_deg,
+        f"landing angle error {a:.2f} deg (tolerance {lim.angle_tol_deg:g})",
+    )
+    e = s.link_err_deg
+    put(
+        "link",
+        abs(e) < lim.link_tol_deg,
+        f"link error {e:.2f} deg (tolerance {lim.link_tol_deg:g})",
+    )
+    los = s.los_err_deg
+    put(
+        "los",
+        los is None or descent or abs(los) < lim.los_tol_deg,
+        f"LOS error {los if los is not None else math.nan:.2f} deg (tolerance {lim.los_tol_deg:g})",
+    )
+    old = {k: v for k, v in s.ages_s.items() if not (v < lim.fresh_s)}
+    put(
+        "fresh",
+        not old,
+        ", ".join(f"{k} state {v:.3f} s old" for k, v in old.items())
+        + f" (descent needs < {lim.fresh_s:g} s)",
+    )
+    return Verdict(checks, detail)  # NaN fails every comparison above: never "ok"
+
+
+@dataclass
+class Attempt:
+    n: int
+    t_start_s: float
+    t_end_s: float | None = None
+    result: str = "flying"  # "flying" | "abandoned" | "contact"
+    reason: str = ""
+    min_height_m: float = math.inf
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "n": self.n,
+            "t_start_s": self.t_start_s,
+            "t_end_s": self.t_end_s,
+            "result": self.result,
+            "reason": self.reason,
+            "min_height_m": self.min_height_m if math.isfinite(self.min_height_m) else None,
+        }
+
+
+@dataclass(frozen=True)
+class Decision:
+    phase: str
+    event: str | None = None  # something to log (an attempt started, abandoned, ...)
+    level: str = "INFO"
+
+
+@dataclass
+class TerminalGate:
+    """The go-around and retry logic (module docstring). Times in s on any one clock."""
+
+    max_attempts: int = 3
+    budget_s: float = 90.0
+    phase: str = ALIGN
+    attempts: list[Attempt] = field(default_factory=list)
+    t_first_s: float | None = None
+    give_up_reason: str = ""
+
+    def __post_init__(self) -> None:
+        if self.max_attempts < 1:
+            raise ValueError(f"max_attempts: must be >= 1 (got {self.max_attempts})")
+        if not (self.budget_s > 0.0):
+            raise ValueError(f"budget_s: must be > 0 (got {self.budget_s!r})")
+
+    @property
+    def go_arounds(self) -> int:
+        return sum(a.result == "abandoned" for a in self.attempts)
+
+    def step(
+        self, t_s: float, verdict: Verdict, height_m: float, at_mission_height: bool
+    ) -> Decision:
+        """One cycle. `verdict`: the entry verdict in ALIGN, the descent verdict in
+        DESCEND (the caller evaluates the one for the current phase); `height_m`: the
+        formation's height above the deck."""
+        if self.t_first_s is None:
+            self.t_first_s = t_s
+        spent = t_s - self.t_first_s
+        if self.phase in (CONTACT, GIVE_UP):
+            return Decision(self.phase)
+        if self.phase == ALIGN:
+            if spent > self.budget_s:
+                return self._give_up(
+                    f"gate: not cleared for descent within the {self.budget_s:g} s budget"
+                    + (f" (now: {verdict.reason()})" if not verdict.ok else "")
+                )
+            if verdict.ok and at_mission_height:
+                self.attempts.append(Attempt(len(self.attempts) + 1, t_s))
+                self.phase = DESCEND
+                return Decision(
+                    DESCEND, f"attempt {len(self.attempts)}/{self.max_attempts}: descending"
+                )
+            return Decision(ALIGN)
+        if self.phase == DESCEND:
+            att = self.attempts[-1]
+            att.min_height_m = min(att.min_height_m, height_m)
+            why = verdict.reason() if not verdict.ok else ""
+            if not why and spent > self.budget_s:
+                why = f"time budget {self.budget_s:g} s spent"
+            if why:
+                att.t_end_s, att.result, att.reason = t_s, "abandoned", why
+                self.phase = CLIMB
+                return Decision(
+                    CLIMB,
+                    f"attempt {att.n} abandoned at {height_m:.2f} m above the deck: {why}; "
+                    "going around (climbing to the mission height, tracking the platform)",
+                    "WARN",
+                )
+            return Decision(DESCEND)
+        # CLIMB
+        if not at_mission_height:
+            return Decision(CLIMB)
+        if len(self.attempts) >= self.max_attempts:
+            last = self.attempts[-1].reason
+            return self._give_up(f"gate: {len(self.attempts)} attempt(s) abandoned (last: {last})")
+        if spent > self.budget_s:
+            return self._give_up(
+                f"gate: time budget {self.budget_s:g} s spent after {len(self.attempts)} "
+                f"attempt(s) (last: {self.attempts[-1].reason})"
+            )
+        self.phase = ALIGN
+        return Decision(ALIGN, "back at the mission height: retrying the approach")
+
+    def contact(self, t_s: float) -> None:
+        """The vehicles touched the deck during the current attempt."""
+        if self.attempts and self.attempts[-1].result == "flying":
+            self.attempts[-1].t_end_s, self.attempts[-1].result = t_s, "contact"
+            self.attempts[-1].min_height_m = 0.0
+        self.phase = CONTACT
+
+    def _give_up(self, reason: str) -> Decision:
+        self.phase, self.give_up_reason = GIVE_UP, reason
+        return Decision(GIVE_UP, reason + ": holding away from the deck", "WARN")
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "phase": self.phase,
+            "max_attempts": self.max_attempts,
+            "budget_s": self.budget_s,
+            "attempts": [a.as_dict() for a in self.attempts],
+            "go_arounds": self.go_arounds,
+            "give_up_reason": self.give_up_reason or None,
+        }
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """The contact as the vehicles measured it: soft or not."""
+
+    v_rel: float  # m/s, |v_P - v_U| from the contact sample
+    r: float  # m
+    soft: bool
+    reason: str
+
+
+def judge_touchdown(v_rel: float, r: float, soft_speed: float, r_tol: float) -> Touchdown:
+    """A touchdown is soft when the relative speed the vehicles measured at contact is
+    under the soft limit; a hard one is a failure in every report, never "complete".
+    The range is reported (and judged against `r_tol` by the caller's SPEC check)."""
+    soft = math.isfinite(v_rel) and v_rel < soft_speed
+    why = (
+        ""
+        if soft
+        else f"hard touchdown: v_rel {v_rel:.3f} m/s at contact (soft limit {soft_speed:g} m/s)"
+    )
+    return Touchdown(float(v_rel), float(r), soft, why)

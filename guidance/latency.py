@@ -1,0 +1,172 @@
+"""Latency compensation: how old a state is, and where it will be when a setpoint acts.
+
+A state sampled at time t_s reaches the guidance `age` later, and the setpoint computed
+from it acts one uplink latency after that. Over a radio link with 100 ms of jitter each
+way that is 0.1-0.2 s, 2-4 m of a platform at 20 m/s. This module estimates the ages
+(`ClockSync`, the MAVLink TIMESYNC exchange) and predicts each state forward by its
+horizon h = age + uplink (`predict`, constant acceleration; `predict_platform`, the
+platform's own maneuver model, SPEC section 3). Beyond `max_horizon_s` nothing is
+extrapolated: the state is stale (`horizon_problem`) and the caller holds.
+
+TIMESYNC (MAVLink common): we send (tc1 = 0, ts1 = t1, our clock); the vehicle answers
+(tc1 = t2 on its clock, ts1 = t1); it reaches us at t3. Then, assuming a symmetric
+link, rtt = t3 - t1, the vehicle clock minus ours is offset = t2 - (t1 + t3) / 2 and
+the one-way latency is rtt / 2. The window's median of each is used (robust to a few
+slow exchanges). Pure: every time is an argument (ns), no clocks are read here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.platform import Maneuver, rk4_step
+
+PLATFORM_STEP_S = 0.01  # the publisher's own RK4 step
+
+
+@dataclass(frozen=True)
+class SyncEstimate:
+    """The clock relation to one vehicle from its TIMESYNC answers."""
+
+    offset_s: float  # vehicle clock minus ours
+    rtt_s: float  # round trip
+    n: int  # exchanges in the window
+
+    @property
+    def one_way_s(self) -> float:
+        """The one-way latency, rtt / 2 (a symmetric link assumed)."""
+        return 0.5 * self.rtt_s
+
+
+class ClockSync:
+    """TIMESYNC answers of one vehicle -> its clock offset and one-way latency."""
+
+    def __init__(self, window: int = 32, max_rtt_s: float = 2.0) -> None:
+        if window < 1:
+            raise ValueError(f"window: must be >= 1 (got {window})")
+        if not (math.isfinite(max_rtt_s) and max_rtt_s > 0.0):
+            raise ValueError(f"max_rtt_s: must be finite and > 0 (got {max_rtt_s!r})")
+        self.max_rtt_s = max_rtt_s
+        self._offsets: deque[float] = deque(maxlen=window)
+        self._rtts: deque[float] = deque(maxlen=window)
+        self.rejected = 0
+
+    def add(self, t1_ns: int, t2_ns: int, t3_ns: int) -> bool:
+        """One answer (our send time, the vehicle's time, our receive time; ns). An
+        answer with a negative or absurd round trip (an echo of a request we did not
+        send, a restarted clock) is rejected and counted; True when it was used."""
+        rtt = (t3_ns - t1_ns) * 1e-9
+        if not (t1_ns > 0 and t2_ns > 0 and 0.0 <= rtt <= self.max_rtt_s):
+            self.rejected += 1
+            return False
+        self._offsets.append((t2_ns - 0.5 * (t1_ns + t3_ns)) * 1e-9)
+        self._rtts.append(rtt)
+        return True
+
+    def estimate(self) -> SyncEstimate | None:
+        """The window's medians (None before the first answer)."""
+        if not self._rtts:
+            return None
+        return SyncEstimate(
+            float(np.median(self._offsets)), float(np.median(self._rtts)), len(self._rtts)
+        )
+
+
+def predict(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, tau: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(p, v) after tau s at constant acceleration: p + v tau + a tau^2 / 2, v + a tau."""
+    p, v, a = (np.asarray(x, dtype=float) for x in (p, v, a))
+    return p + v * tau + 0.5 * a * tau * tau, v + a * tau
+
+
+def maneuver_of(v: np.ndarray, a: np.ndarray, speed_cap: float = math.inf) -> Maneuver:
+    """The (lateral, longitudinal) maneuver that gives acceleration `a` at velocity `v`
+    (SPEC section 3: longitudinal along v, lateral to its left); at rest: none."""
+    vx, vy = float(v[0]), float(v[1])
+    speed = math.hypot(vx, vy)
+    if speed < 1e-6:
+        return Maneuver(0.0, 0.0, speed_cap)
+    tx, ty = vx / speed, vy / speed
+    ax, ay = float(a[0]), float(a[1])
+    return Maneuver(lateral=-ty * ax + tx * ay, longitudinal=tx * ax + ty * ay, speed_cap=speed_cap)
+
+
+def predict_platform(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    tau: float,
+    speed_cap: float = math.inf,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The platform's (p, v, a) after tau s under its own motion model: the maneuver its
+    message shows (acceleration fixed in the platform's frame, so a turn keeps turning)
+    integrated by RK4 in steps of at most 10 ms. Horizontal (first two) components are
+    propagated; any further component (the deck height) is kept. Negative tau: none."""
+    p, v, a = (np.array(x, dtype=float) for x in (p, v, a))
+    if not tau > 0.0:
+        return p, v, a
+    m = maneuver_of(v[:2], a[:2], speed_cap)
+    n = max(1, math.ceil(tau / PLATFORM_STEP_S - 1e-9))
+    dt = tau / n
+    px, py, vx, vy = p[0], p[1], v[0], v[1]
+    for _ in range(n):
+        px, py, vx, vy = rk4_step(px, py, vx, vy, m, dt)
+    speed = math.hypot(float(vx), float(vy))
+    p2, v2, a2 = p.copy(), v.copy(), a.copy()
+    p2[:2], v2[:2] = (float(px), float(py)), (float(vx), float(vy))
+    if speed > 1e-6:  # the same maneuver, in the turned frame
+        tx, ty = float(vx) / speed, float(vy) / speed
+        a2[:2] = (m.longitudinal * tx - m.lateral * ty, m.longitudinal * ty + m.lateral * tx)
+    return p2, v2, a2
+
+
+class AccelEstimator:
+    """A vehicle's acceleration from its velocity samples (LOCAL_POSITION_NED has none):
+    the difference quotient of successive samples, low-passed with time constant `tc_s`;
+    a gap longer than `max_gap_s` (or time going back) starts over at zero."""
+
+    def __init__(self, tc_s: float = 0.05, max_gap_s: float = 0.3) -> None:
+        if not (tc_s > 0.0 and max_gap_s > 0.0):
+            raise ValueError(f"tc_s, max_gap_s: must be > 0 (got {tc_s}, {max_gap_s})")
+        self.tc_s, self.max_gap_s = tc_s, max_gap_s
+        self._t: float | None = None
+        self._v: np.ndarray | None = None
+        self.a: np.ndarray | None = None
+
+    def update(self, t_s: float, v: np.ndarray) -> np.ndarray:
+        """One sample (time s, velocity); returns the filtered acceleration."""
+        v = np.asarray(v, dtype=float)
+        if self._t is None or self._v is None or self.a is None:
+            self._t, self._v, self.a = t_s, v.copy(), np.zeros_like(v)
+            return self.a
+        dt = t_s - self._t
+        if dt <= 0.0:
+            if dt < 0.0 or not np.array_equal(v, self._v):
+                # a sample of the same instant with another value, or time went back
+                self._t, self._v, self.a = t_s, v.copy(), np.zeros_like(v)
+            return self.a
+        if dt > self.max_gap_s:
+            self._t, self._v, self.a = t_s, v.copy(), np.zeros_like(v)
+            return self.a
+        raw = (v - self._v) / dt
+        k = 1.0 - math.exp(-dt / self.tc_s)
+        self.a = self.a + k * (raw - self.a)
+        self._t, self._v = t_s, v.copy()
+        return self.a
+
+
+def horizon_problem(name: str, horizon_s: float, max_horizon_s: float) -> str | None:
+    """Why a state must not be predicted `horizon_s` ahead (None: it may be)."""
+    if not math.isfinite(horizon_s):
+        return f"{name}: prediction horizon not finite (no state?)"
+    if horizon_s > max_horizon_s:
+        return (
+            f"{name}: state would be predicted {horizon_s:.3f} s ahead "
+            f"(bound {max_horizon_s:g} s): stale"
+        )
+    return None

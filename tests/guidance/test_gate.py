@@ -1,0 +1,137 @@
+"""The terminal gate: each check fails alone when (and only when) its quantity crosses its
+tolerance; the go-around/retry logic over scripted verdicts; the touchdown judgement."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from guidance.gate import (
+    ALIGN,
+    CLIMB,
+    CONTACT,
+    DESCEND,
+    GIVE_UP,
+    GateLimits,
+    GateState,
+    TerminalGate,
+    Verdict,
+    evaluate,
+    judge_touchdown,
+)
+
+LIM = GateLimits(soft_speed=0.2, r_gate=0.1, r_abort=0.3, fresh_s=0.2)
+GOOD = GateState(
+    r=0.05,
+    v_rel=0.05,
+    speed_u=20.0,
+    landing_angle_err_deg=0.2,
+    link_err_deg=0.3,
+    los_err_deg=None,
+    ages_s={"A": 0.02, "B": 0.03, "platform": 0.01},
+    stationary=False,
+)
+
+
+def test_a_good_state_passes_entry_and_descent() -> None:
+    assert evaluate(GOOD, LIM, descent=False).ok
+    assert evaluate(GOOD, LIM, descent=True).ok
+
+
+@pytest.mark.parametrize(
+    ("change", "check", "entry_ok", "descent_ok"),
+    [
+        ({"v_rel": 0.17}, "soft", False, True),  # inside the soft limit, not the margin
+        ({"v_rel": 0.2}, "soft", False, False),
+        ({"r": 0.2}, "range", False, True),
+        ({"r": 0.31}, "range", False, False),
+        ({"landing_angle_err_deg": -1.2}, "landing_angle", False, False),
+        ({"link_err_deg": 1.0}, "link", False, False),
+        ({"ages_s": {"A": 0.02, "B": 0.25, "platform": 0.01}}, "fresh", False, False),
+        ({"ages_s": {"A": 0.02, "B": 0.02, "platform": math.inf}}, "fresh", False, False),
+        ({"v_rel": math.nan}, "soft", False, False),
+    ],
+)
+def test_each_check_fails_alone(change, check, entry_ok, descent_ok) -> None:
+    s = replace(GOOD, **change)
+    for descent, expect in ((False, entry_ok), (True, descent_ok)):
+        v = evaluate(s, LIM, descent)
+        assert v.checks[check] is expect, (descent, v)
+        assert [k for k in v.failed if k != check] == []
+        if not expect:
+            assert v.reason()  # a reason in words
+
+
+def test_heading_is_judged_only_where_one_exists() -> None:
+    slow = replace(GOOD, speed_u=0.1, landing_angle_err_deg=40.0)
+    assert evaluate(slow, LIM, False).checks["landing_angle"]
+    st = replace(GOOD, stationary=True, los_err_deg=0.6, landing_angle_err_deg=3.0)
+    entry = evaluate(st, LIM, False)
+    assert not entry.checks["los"] and not entry.checks["landing_angle"]
+    # over a stationary deck U is at rest: approach angles are judged at entry only
+    assert evaluate(st, LIM, True).ok
+
+
+def test_limits_are_checked() -> None:
+    with pytest.raises(ValueError, match="r_abort"):
+        GateLimits(r_gate=0.5, r_abort=0.3)
+    with pytest.raises(ValueError, match="soft_speed"):
+        GateLimits(soft_speed=0.0)
+    with pytest.raises(ValueError, match="entry_margin"):
+        GateLimits(entry_margin=1.5)
+
+
+OK = Verdict(dict.fromkeys(("soft", "range"), True), {})
+BAD = Verdict({"soft": False, "range": True}, {"soft": "v_rel 0.300 m/s >= 0.200 m/s"})
+
+
+def test_descend_go_around_retry_then_contact() -> None:
+    g = TerminalGate(max_attempts=3, budget_s=100.0)
+    assert g.step(0.0, BAD, 5.0, True).phase == ALIGN  # not cleared: wait
+    d = g.step(0.1, OK, 5.0, True)
+    assert d.phase == DESCEND and "attempt 1/3" in (d.event or "")
+    assert g.step(0.2, OK, 4.0, False).phase == DESCEND
+    d = g.step(0.3, BAD, 0.8, False)  # fails 0.8 m above the deck
+    assert d.phase == CLIMB and "abandoned" in (d.event or "") and "v_rel" in (d.event or "")
+    assert g.attempts[0].result == "abandoned" and g.attempts[0].min_height_m == 0.8
+    assert g.step(0.4, OK, 2.0, False).phase == CLIMB  # climbs first, whatever the verdict
+    assert g.step(0.5, OK, 5.0, True).phase == ALIGN  # back at height: retry
+    assert g.step(0.6, OK, 5.0, True).phase == DESCEND
+    g.contact(1.0)
+    assert g.phase == CONTACT and g.attempts[-1].result == "contact"
+    s = g.summary()
+    assert s["go_arounds"] == 1 and len(s["attempts"]) == 2
+
+
+def test_gives_up_after_max_attempts_at_the_mission_height() -> None:
+    g = TerminalGate(max_attempts=2, budget_s=100.0)
+    t = 0.0
+    for _ in range(2):
+        assert g.step(t, OK, 5.0, True).phase == DESCEND
+        assert g.step(t + 0.1, BAD, 1.0, False).phase == CLIMB
+        d = g.step(t + 0.2, OK, 5.0, True)
+        t += 1.0
+    assert d.phase == GIVE_UP and "2 attempt(s)" in g.give_up_reason
+    assert "v_rel" in g.give_up_reason and g.go_arounds == 2
+    assert g.step(t, OK, 5.0, True).phase == GIVE_UP  # stays given up
+
+
+def test_budget_ends_waiting_and_descending() -> None:
+    g = TerminalGate(max_attempts=5, budget_s=10.0)
+    g.step(0.0, BAD, 5.0, True)
+    d = g.step(10.5, BAD, 5.0, True)
+    assert d.phase == GIVE_UP and "budget" in g.give_up_reason and "v_rel" in g.give_up_reason
+    g = TerminalGate(max_attempts=5, budget_s=10.0)
+    g.step(0.0, OK, 5.0, True)
+    d = g.step(10.5, OK, 3.0, False)  # budget spent mid-descent: go around, not down
+    assert d.phase == CLIMB and "budget" in (d.event or "")
+    assert g.step(11.0, OK, 5.0, True).phase == GIVE_UP
+
+
+def test_touchdown_above_the_soft_limit_is_hard() -> None:
+    assert judge_touchdown(0.19, 0.05, 0.2, 0.1).soft
+    hard = judge_touchdown(0.21, 0.05, 0.2, 0.1)
+    assert not hard.soft and "hard touchdown" in hard.reason
+    assert not judge_touchdown(math.nan, 0.0, 0.2, 0.1).soft

@@ -1,0 +1,133 @@
+"""Latency compensation: TIMESYNC clock relation, predictions against the exact motion,
+the platform's maneuver model against the publisher's own integration, the stale bound."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from guidance.latency import (
+    AccelEstimator,
+    ClockSync,
+    horizon_problem,
+    maneuver_of,
+    predict,
+    predict_platform,
+)
+from guidance.platform import Maneuver, acceleration, rk4_step
+
+NS = 1_000_000_000
+
+
+def _exchange(t1_s: float, offset_s: float, up_s: float, down_s: float) -> tuple[int, int, int]:
+    """A TIMESYNC exchange over a link with the given one-way delays."""
+    t2 = t1_s + up_s + offset_s  # the vehicle's clock when the request arrives
+    t3 = t1_s + up_s + down_s
+    return round(t1_s * NS), round(t2 * NS), round(t3 * NS)
+
+
+def test_clock_sync_recovers_offset_and_latency_of_a_symmetric_link() -> None:
+    cs = ClockSync(window=16)
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        d = 0.05 + rng.uniform(-0.01, 0.01)
+        assert cs.add(*_exchange(10.0 + 0.2 * k, 123.456, d, d))
+    est = cs.estimate()
+    assert est is not None and est.n == 16
+    assert est.offset_s == pytest.approx(123.456, abs=1e-6)  # symmetric: exact
+    assert est.one_way_s == pytest.approx(0.05, abs=0.011)
+
+
+def test_clock_sync_asymmetry_biases_offset_by_half_the_difference() -> None:
+    cs = ClockSync()
+    cs.add(*_exchange(1.0, 5.0, 0.08, 0.02))
+    est = cs.estimate()
+    assert est is not None
+    # the method assumes symmetry: the error is (up - down) / 2, no more
+    assert est.offset_s - 5.0 == pytest.approx(0.5 * (0.08 - 0.02), abs=1e-9)
+    assert est.rtt_s == pytest.approx(0.10, abs=1e-9)
+
+
+def test_clock_sync_rejects_answers_that_cannot_be_ours() -> None:
+    cs = ClockSync(max_rtt_s=1.0)
+    assert cs.estimate() is None
+    assert not cs.add(2 * NS, 5 * NS, 1 * NS)  # received before sent
+    assert not cs.add(0, 5 * NS, 1 * NS)  # an echo of nothing (ts1 = 0)
+    assert not cs.add(1 * NS, 5 * NS, 3 * NS)  # round trip beyond the bound
+    assert cs.rejected == 3 and cs.estimate() is None
+    with pytest.raises(ValueError, match="window"):
+        ClockSync(window=0)
+
+
+def test_predict_is_exact_for_constant_acceleration() -> None:
+    p0, v0, a = np.array([1.0, -2.0]), np.array([20.0, 3.0]), np.array([-1.5, 0.7])
+    tau = 0.237
+    p, v = predict(p0, v0, a, tau)
+    # against a fine numerical integration
+    pn, vn, n = p0.copy(), v0.copy(), 10_000
+    for _ in range(n):
+        pn = pn + vn * (tau / n) + 0.5 * a * (tau / n) ** 2
+        vn = vn + a * (tau / n)
+    np.testing.assert_allclose(p, pn, atol=1e-9)
+    np.testing.assert_allclose(v, vn, atol=1e-9)
+    np.testing.assert_allclose(predict(p0, v0, a, 0.0)[0], p0)
+
+
+@pytest.mark.parametrize("m", [Maneuver(2.0, 0.0), Maneuver(-1.0, 0.8), Maneuver(0.0, -3.0)])
+def test_maneuver_of_inverts_the_platform_acceleration(m: Maneuver) -> None:
+    v = np.array([12.0, -7.0])
+    ax, ay = acceleration(v[0], v[1], m)
+    got = maneuver_of(v, np.array([float(ax), float(ay)]))
+    assert got.lateral == pytest.approx(m.lateral, abs=1e-12)
+    assert got.longitudinal == pytest.approx(m.longitudinal, abs=1e-12)
+    assert maneuver_of(np.zeros(2), np.array([1.0, 1.0])).magnitude == 0.0  # at rest
+
+
+def test_predict_platform_follows_a_turn_where_constant_acceleration_drifts() -> None:
+    """The publisher's own RK4 (10 ms steps) is the truth; over 0.3 s in a 4 m/s^2 turn
+    at 20 m/s the maneuver model matches it, constant NED acceleration does not."""
+    m = Maneuver(4.0, 0.0, math.inf)
+    p0, v0 = np.array([0.0, 0.0]), np.array([20.0, 0.0])
+    ax, ay = acceleration(v0[0], v0[1], m)
+    a0 = np.array([float(ax), float(ay)])
+    px, py, vx, vy = p0[0], p0[1], v0[0], v0[1]
+    for _ in range(30):
+        px, py, vx, vy = rk4_step(px, py, vx, vy, m, 0.01)
+    truth_p, truth_v = np.array([px, py], float), np.array([vx, vy], float)
+    p, v, a = predict_platform(p0, v0, a0, 0.3)
+    np.testing.assert_allclose(p, truth_p, atol=1e-9)
+    np.testing.assert_allclose(v, truth_v, atol=1e-9)
+    assert float(np.hypot(*a)) == pytest.approx(4.0)  # the turn goes on
+    assert float(a @ v) == pytest.approx(0.0, abs=1e-9)  # lateral stays lateral
+    _, vc = predict(p0, v0, a0, 0.3)
+    assert float(np.hypot(*(vc - truth_v))) > 10 * float(np.hypot(*(v - truth_v))) + 1e-3
+
+
+def test_predict_platform_keeps_the_deck_height_and_ignores_negative_horizons() -> None:
+    p0, v0, a0 = np.array([1.0, 2.0, -3.0]), np.array([5.0, 0.0, 0.0]), np.zeros(3)
+    p, v, _ = predict_platform(p0, v0, a0, 0.5)
+    np.testing.assert_allclose(v, v0)
+    np.testing.assert_allclose(p, [3.5, 2.0, -3.0])
+    p, _, _ = predict_platform(p0, v0, a0, -0.1)
+    np.testing.assert_allclose(p, p0)
+
+
+def test_accel_estimator_converges_and_restarts_on_gaps() -> None:
+    est = AccelEstimator(tc_s=0.05, max_gap_s=0.3)
+    a_true = np.array([2.0, -1.0])
+    for k in range(60):
+        t = 0.01 * k
+        a = est.update(t, np.array([1.0, 0.0]) + a_true * t)
+    np.testing.assert_allclose(a, a_true, atol=1e-3)
+    assert np.all(est.update(0.59, np.array([9.0, 9.0])) == 0.0)  # back in time: over
+    est.update(0.60, np.array([0.0, 0.0]))
+    assert np.all(est.update(1.5, np.array([5.0, 5.0])) == 0.0)  # a 0.9 s gap: over
+
+
+def test_horizon_bound_names_the_state() -> None:
+    assert horizon_problem("A", 0.2, 0.4) is None
+    why = horizon_problem("platform", 0.45, 0.4)
+    assert why is not None and "platform" in why and "stale" in why and "0.450" in why
+    assert "not finite" in (horizon_problem("B", math.inf, 0.4) or "")
