@@ -46,6 +46,7 @@ import contextlib
 from pymavlink import mavutil
 
 from bridge.frames import Geodetic, origin_from_home
+from guidance.latency import ClockSync
 from sim_autopilot.signing import LinkSigning, SigningPolicy, Verdict, frame_info
 
 mavutil.set_dialect("common")
@@ -190,6 +191,11 @@ class AutopilotLink:
         self.sig_invalid = 0  # frames whose signature did not verify
         self.stale_count = 0  # LOCAL_POSITION_NED older than the one we hold (dropped)
         self.implausible: Counter[str] = Counter()  # "TYPE: why" -> frames dropped
+        # TIMESYNC (guidance.latency): our clock (ns; the mission sets it), the requests
+        # in flight (an answer to anything else is not ours), the clock relation
+        self.clock_ns: Callable[[], int] = time.monotonic_ns
+        self.sync = ClockSync()
+        self._ts_sent: list[int] = []
 
     # ------------------------------------------------------------------ signing
 
@@ -323,6 +329,10 @@ class AutopilotLink:
                 t_rx=now,
             )
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
+        elif mtype == "TIMESYNC":
+            if msg.tc1 != 0 and msg.ts1 in self._ts_sent:  # an answer to one of ours
+                self._ts_sent.remove(msg.ts1)
+                self.sync.add(int(msg.ts1), int(msg.tc1), self.clock_ns())
         elif mtype == "COMMAND_ACK":
             self._acks.append((msg.command, msg.result, now))
             del self._acks[:-MAX_KEPT]  # a vehicle acking what we never sent: bounded
@@ -386,6 +396,16 @@ class AutopilotLink:
             self._tx().heartbeat_send(
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
             )
+
+    def send_timesync(self) -> None:
+        """A TIMESYNC request stamped with our clock (`clock_ns`); the answer updates
+        `sync`. At most the last 16 requests are awaited."""
+        t1 = int(self.clock_ns())
+        if t1 <= 0 or self.sysid is None:
+            return
+        self._ts_sent.append(t1)
+        del self._ts_sent[:-16]
+        self._tx().timesync_send(0, t1)
 
     def send_setpoint(self, sp: Setpoint, t_boot_ms: int) -> bool:
         """Send one setpoint in LOCAL_NED; refuses (False) a non-finite one."""

@@ -4,7 +4,8 @@ Entities (3D in the common NED frame, view coordinates FRD = North, East, Down):
 `/world/A`, `/world/B`, `/world/U`, `/world/P` (one point per cycle), `/world/link` (A-B
 segment), `/world/trail/{U,A,B,P}` (paths, refreshed every second and at the end);
 time series under `/series/...`: S1, S_los (S2 or S3), S_xi, r, theta_deg, rho_deg,
-e_xi_deg, link_error_m, a_U, a_A, a_B (x, y), altitude; `/events` the state machine's
+e_xi_deg, link_error_m, a_U, a_A, a_B (x, y), altitude, the terminal gate's height_m,
+attempt, descending, v_rel_mps and the prediction horizon_s; `/events` the state machine's
 transitions as text. Timelines: `t` (engagement time, vehicle clock) and `cycle`.
 
 Per-cycle rows are buffered and sent columnar (`send_columns`) once per `flush_every`
@@ -30,6 +31,13 @@ SCALARS = (
     "e_xi_deg",
     "link_error_m",
     "alt_m",
+    # the terminal gate (NaN before it): height above the deck, attempt number, 1 while
+    # descending, the relative speed it judges; the prediction horizon of the vehicles
+    "height_m",
+    "attempt",
+    "descending",
+    "v_rel_mps",
+    "horizon_s",
 )
 VECTORS = ("a_U", "a_A", "a_B")
 POINTS = ("A", "B", "U", "P")

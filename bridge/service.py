@@ -48,6 +48,16 @@ from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from guidance.controller import Guidance
 from guidance.engagement import relative_state, wrap
+from guidance.gate import (
+    DESCEND,
+    GIVE_UP,
+    GateLimits,
+    GateState,
+    TerminalGate,
+    evaluate,
+    judge_touchdown,
+)
+from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
 from guidance.reference import FormationReference, terminal_command
 from guidance.scenarios import Case
 
@@ -105,6 +115,19 @@ class MissionConfig:
     set_failsafe_hold: bool = False
     check_params: bool = True
     t_max_s: float | None = None
+    # the terminal gate (guidance.gate): descent only while every check holds; a failed
+    # check -> go around (climb to altitude_m over the platform) and retry; after
+    # max_attempts or gate_budget_s a commanded hold away from the deck
+    max_attempts: int = 3
+    gate_budget_s: float = 90.0
+    gate_r_m: float = 0.1  # range under which a descent may start (SPEC touchdown range)
+    gate_abort_r_m: float = 0.25  # range beyond which a descent is abandoned
+    gate_fresh_s: float = 0.2  # every state younger than this during the descent
+    # latency compensation (guidance.latency): TIMESYNC every timesync_period_s, each
+    # state predicted to the moment the setpoint acts; beyond max_horizon_s: stale, hold
+    latency_compensation: bool = True
+    timesync_period_s: float = 0.1
+    max_horizon_s: float = 0.4
 
     def __post_init__(self) -> None:
         if self.setpoint_mode not in sp.MODES:
@@ -129,6 +152,12 @@ class MissionConfig:
             "link_tolerance_m",
             "geofence_m",
             "ceiling_m",
+            "gate_budget_s",
+            "gate_r_m",
+            "gate_abort_r_m",
+            "gate_fresh_s",
+            "timesync_period_s",
+            "max_horizon_s",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -141,6 +170,14 @@ class MissionConfig:
             raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
         if self.altitude_m >= self.ceiling_m:
             raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
+        if isinstance(self.max_attempts, bool) or not (
+            isinstance(self.max_attempts, int) and self.max_attempts >= 1
+        ):
+            raise ValueError(f"max_attempts: must be an integer >= 1 (got {self.max_attempts!r})")
+        if self.gate_abort_r_m < self.gate_r_m:
+            raise ValueError(
+                f"gate_abort_r_m: must be >= gate_r_m ({self.gate_r_m}) (got {self.gate_abort_r_m})"
+            )
 
     @property
     def dt(self) -> float:
@@ -152,6 +189,18 @@ class MissionConfig:
             self.platform_max_speed_mps,
             self.platform_max_accel_mps2,
             self.platform_future_tolerance_s,
+        )
+
+    @property
+    def gate_limits(self) -> GateLimits:
+        return GateLimits(
+            soft_speed=self.case.sim.soft_speed,
+            r_gate=self.gate_r_m,
+            r_abort=self.gate_abort_r_m,
+            angle_tol_deg=ANGLE_TOL_DEG,
+            link_tol_deg=ANGLE_TOL_DEG,
+            los_tol_deg=self.los_terminal_deg,
+            fresh_s=self.gate_fresh_s,
         )
 
     @property
@@ -223,6 +272,21 @@ class Mission:
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
         self.terminal_info: dict[str, Any] = {}
+        self.tgate = TerminalGate(cfg.max_attempts, cfg.gate_budget_s)
+        self.touchdown: dict[str, Any] | None = None
+        self._approach: tuple[float, float | None] | None = None  # entry angle, LOS (deg)
+        # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
+        # horizons, their history (summary), the raw (unpredicted) samples
+        self._accel = {link.name: AccelEstimator() for link in self.links}
+        self._accel_t = {link.name: -1 for link in self.links}
+        self.ages: dict[str, float] = {}
+        self.horizons: dict[str, float] = {}
+        self.latency_hist: dict[str, list[float]] = {}
+        self._raw: tuple[np.ndarray, ...] | None = None
+        self._platform_msg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._rr_extra: dict[str, float] = {}
+        self.terminal_hist: dict[str, list[float]] = {}
+        self._last_timesync = -math.inf
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
         self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
@@ -234,6 +298,7 @@ class Mission:
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
         for link in self.links:
             link.on_message = self._telemetry
+            link.clock_ns = self.clock_ns
         feed.rules = cfg.feed_rules
         if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
             feed.sim_now_us = self.platform_now_us
@@ -273,6 +338,58 @@ class Mission:
     def now_ms(self) -> int:
         return max(link.last_t_boot_ms for link in self.links)
 
+    def clock_ns(self) -> int:
+        """The bridge's clock for TIMESYNC: the mission clock in lockstep (the newest
+        vehicle time we have seen; it lags the world by the downlink), else monotonic."""
+        if self.cfg.lockstep:
+            return self.now_ms() * 1_000_000
+        return time.monotonic_ns()
+
+    def _timesync(self) -> None:
+        """A TIMESYNC request to each vehicle every `timesync_period_s` (bridge clock)."""
+        now = self.clock_ns() * 1e-9
+        if now - self._last_timesync < self.cfg.timesync_period_s:
+            return
+        self._last_timesync = now
+        for link in self.links:
+            with contextlib.suppress(OSError):
+                link.send_timesync()
+
+    def _update_latency(self, platform_age_s: float | None = None) -> None:
+        """This cycle's age of every state and its prediction horizon (guidance.latency).
+
+        A vehicle sample's age is the vehicle's clock now (ours + the TIMESYNC offset)
+        minus its time_boot_ms; the platform's is its clock now minus its stamp (in
+        lockstep the platform runs on the vehicles' clock, one world). The setpoint
+        computed now acts one uplink (rtt / 2) later: each state is predicted by its
+        age + that. Without a TIMESYNC answer yet (or compensation off): arrival ages, no
+        uplink; in lockstep as before, both vehicles brought to the newest vehicle time."""
+        ages, ups, offsets = {}, [], []
+        for link in self.links:
+            est = link.sync.estimate() if self.cfg.latency_compensation else None
+            if est is None or link.kin is None:
+                ages[link.name] = (
+                    self.telemetry_age(link)
+                    if (self.cfg.latency_compensation or self.cfg.lockstep)
+                    else 0.0
+                )
+                continue
+            now_v = self.clock_ns() * 1e-9 + est.offset_s
+            ages[link.name] = max(0.0, now_v - link.kin.t_boot_ms * 1e-3)
+            ups.append(est.one_way_s)
+            offsets.append(est.offset_s)
+        up = float(np.mean(ups)) if ups else 0.0
+        if platform_age_s is not None:
+            extra = 0.0
+            if self.cfg.lockstep and offsets:  # the world is ahead of our mission clock
+                extra = max(0.0, float(np.mean(offsets)))
+            ages["platform"] = (
+                max(0.0, platform_age_s + extra) if self.cfg.latency_compensation else 0.0
+            )
+        self.ages = ages
+        self.horizons = {k: v + up for k, v in ages.items()}
+        self.horizons["uplink"] = up
+
     def telemetry_age(self, link: AutopilotLink) -> float:
         if link.kin is None:
             return math.inf
@@ -294,6 +411,8 @@ class Mission:
         for link in self.links:
             link.poll()
             link.send_heartbeat()
+        if all(link.sysid is not None for link in self.links):
+            self._timesync()
         if self.standing is None:
             return
         now = time.monotonic()
@@ -326,7 +445,11 @@ class Mission:
                 self._arm()
             self._fly()
             delivered = bool(self.gate.get("delivered"))
-            reason = "mission complete"
+            td = self.touchdown
+            reason = "mission complete" if td is None or td["soft"] else str(td["reason"])
+        except _GateHold as exc:
+            reason = str(exc)
+            self._hold(reason, fault=False)
         except _EndHold as exc:
             reason = str(exc)
             delivered = bool(self.gate.get("delivered"))
@@ -389,17 +512,30 @@ class Mission:
         different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
         is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
-        out = []
-        now_ms = self.now_ms()
+        out, raw = [], []
+        if not self.ages:
+            self._update_latency()
         for link in self.links:
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
             pos = self.frame.from_local(link.origin, link.kin.pos)
-            if self.cfg.lockstep:
-                lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
-                pos = pos + link.kin.vel * lag
-            out.append(pos)
-            out.append(link.kin.vel.copy())
+            vel = link.kin.vel.copy()
+            raw += [pos, vel]
+            if self._accel_t[link.name] != link.kin.t_boot_ms:
+                self._accel_t[link.name] = link.kin.t_boot_ms
+                self._accel[link.name].update(link.kin.t_boot_ms * 1e-3, vel)
+            acc = self._accel[link.name].a
+            if not self.cfg.latency_compensation:
+                acc = None  # as before: velocity only, lockstep only
+            h = self.horizons.get(link.name, 0.0)
+            if h > self.cfg.max_horizon_s:
+                why = horizon_problem(link.name, h, self.cfg.max_horizon_s)
+                if self.state in FLYING:
+                    raise SafetyStop(str(why))
+                h = 0.0
+            pos, vel = predict(pos, vel, np.zeros(3) if acc is None else acc, h)
+            out += [pos, vel]
+        self._raw = tuple(raw)
         return out[0], out[1], out[2], out[3]
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -416,7 +552,18 @@ class Mission:
                 f"platform: state {fix.age_s:.3f} s old (timeout {self.cfg.platform_timeout_s} s)"
                 + self.feed.drop_note()
             )
-        return fix.pos, fix.vel, fix.acc
+        self._update_latency(fix.age_s)
+        if not self.cfg.latency_compensation:
+            return fix.pos, fix.vel, fix.acc
+        h = self.horizons["platform"]
+        why = horizon_problem("platform", h, self.cfg.max_horizon_s)
+        if why is not None:
+            raise SafetyStop(why + self.feed.drop_note())
+        # from the message itself (not the feed's constant-acceleration fix), by the
+        # platform's own maneuver model
+        pos = self.frame.from_local(st.origin, st.pos_ned)
+        self._platform_msg = (pos, st.vel_ned.copy(), st.acc_ned.copy())
+        return predict_platform(pos, st.vel_ned, st.acc_ned, h)
 
     def _preflight(self) -> None:
         cfg, case = self.cfg, self.case
@@ -617,8 +764,10 @@ class Mission:
                 self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
             self._check_signal()
             self._check_links()
+            self._timesync()
+            pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
             pa, va, pb, vb = self._positions()
-            pp, vp, ap = self._platform()
+            self._record_latency()
             self._check_geometry(pa, pb)
             if self.state == "TAKEOFF":
                 self._takeoff_cycle(pa, pb, target_down)
@@ -633,6 +782,27 @@ class Mission:
                     raise SafetyStop(f"time-out: not delivered within {t_max:g} s")
             elif self.state == "LAND":
                 self._land_cycle(pa, pb, pp, vp)
+
+    def _record_latency(self) -> None:
+        for k, v in self.ages.items():
+            self.latency_hist.setdefault(f"age_{k}_s", []).append(v)
+        for k, v in self.horizons.items():
+            self.latency_hist.setdefault(f"horizon_{k}_s", []).append(v)
+
+    def latency_summary(self) -> dict[str, Any]:
+        """The estimated one-way latencies (TIMESYNC) and the ages/horizons flown on."""
+        out: dict[str, Any] = {"compensation": self.cfg.latency_compensation}
+        for link in self.links:
+            est = link.sync.estimate()
+            out[link.name] = {
+                "one_way_s": est.one_way_s if est else None,
+                "rtt_s": est.rtt_s if est else None,
+                "clock_offset_s": est.offset_s if est else None,
+                "exchanges": est.n if est else 0,
+                "rejected": link.sync.rejected,
+            }
+        out["stats"] = _timing_stats(self.latency_hist)
+        return out
 
     def _check_links(self) -> None:
         for link in self.links:
@@ -744,7 +914,25 @@ class Mission:
                     cmd.a_b,
                 )
                 return
-        # TERMINAL: track the platform, descend onto it
+        self._terminal_cycle(t, pa, pb, pp, ap, meas, xp, xvp, v_u, target_down)
+
+    def _terminal_cycle(
+        self,
+        t: float,
+        pa: np.ndarray,
+        pb: np.ndarray,
+        pp: np.ndarray,
+        ap: np.ndarray,
+        meas: tuple[np.ndarray, ...],
+        xp: np.ndarray,
+        xvp: np.ndarray,
+        v_guided: np.ndarray,
+        target_down: float,
+    ) -> None:
+        """TERMINAL: track the platform; descend only while the gate's checks hold
+        (guidance.gate), go around and retry when one fails, hold after the last."""
+        cfg, case = self.cfg, self.case
+        xa, xva, xb, xvb, p_u, v_u = meas
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
         e = np.array([math.cos(xi), math.sin(xi)])
         length = float(np.hypot(*(xa - xb)))
@@ -752,11 +940,57 @@ class Mission:
         omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
         tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
         deck = float(pp[2])
-        self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt)
-        v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
+        height = min(deck - float(pa[2]), deck - float(pb[2]))
+        stationary = case.kind == "stationary"
+        # the approach (landing angle and LOS on a stationary platform) is judged at the
+        # first entry from the guidance's delivery; a moving platform's heading always
+        if self.tgate.attempts or self._approach is None:
+            approach: tuple[float | None, float | None] = (None, None)
+        else:
+            approach = self._approach
+        if stationary:
+            angle = approach[0]
+        else:
+            ref_dir = math.atan2(xvp[1], xvp[0])
+            angle = math.degrees(float(wrap(math.atan2(v_guided[1], v_guided[0]) - ref_dir)))
+        gs = GateState(
+            r=float(np.hypot(*(xp - p_u))),
+            v_rel=float(np.hypot(*(xvp - v_u))),
+            speed_u=float(np.hypot(*v_guided)),
+            landing_angle_err_deg=angle,
+            link_err_deg=math.degrees(float(wrap(xi - case.link.xi_d))),
+            los_err_deg=approach[1] if stationary else None,
+            ages_s=dict(self.ages),
+            stationary=stationary,
+        )
+        verdict = evaluate(gs, cfg.gate_limits, descent=self.tgate.phase == DESCEND)
+        for k, v in (("v_rel_mps", gs.v_rel), ("range_m", gs.r), ("link_err_deg", gs.link_err_deg)):
+            self.terminal_hist.setdefault(k, []).append(abs(v))
+        at_height = self.down_ref <= target_down + 1e-9 and all(
+            abs(float(p[2]) - target_down) < 0.3 for p in (pa, pb)
+        )
+        dec = self.tgate.step(t, verdict, height, at_height)
+        if dec.event:
+            self._event(dec.event, dec.level)
+        if dec.phase == GIVE_UP:
+            raise _GateHold(self.tgate.give_up_reason)
+        if dec.phase == DESCEND:
+            self.down_ref = min(
+                deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt
+            )
+            v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
+        else:  # waiting at, or climbing back to, the mission height
+            self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
+            v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
         self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
-        r = float(np.hypot(*(xp - p_u)))
+        r = gs.r
         theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
+        self._rr_extra = {
+            "height_m": height,
+            "attempt": float(len(self.tgate.attempts)),
+            "descending": float(dec.phase == DESCEND),
+            "v_rel_mps": gs.v_rel,
+        }
         self._record_rerun(
             t,
             pa,
@@ -775,21 +1009,74 @@ class Mission:
             tc.a_b,
         )
         self.terminal_info["max_range_m"] = max(self.terminal_info.get("max_range_m", 0.0), r)
+        self._check_contact(t, deck)
+
+    def _check_contact(self, t: float, deck: float) -> None:
+        """Contact with the deck, judged on what the vehicles measured at contact: their
+        raw samples (not predictions) against the platform at the same instant."""
+        assert self._raw is not None
+        pa, va, pb, vb = self._raw
         height = min(deck - float(pa[2]), deck - float(pb[2]))
         on_ground = all(link.landed_state == ON_GROUND for link in self.links)
-        if on_ground or height < 0.02:
-            self.terminal_info.update(
-                touchdown_t_s=t,
-                touchdown_range_m=r,
-                touchdown_v_rel_mps=float(np.hypot(*(xvp - v_u))),
-                touchdown_link_error_deg=math.degrees(tc.e_xi),
-                touchdown_link_length_m=length,
+        if not (on_ground or height < 0.02):
+            return
+        case = self.case
+        sig = case.link.sigma
+        p_u = (1.0 - sig) * ned_to_paper(pa) + sig * ned_to_paper(pb)
+        v_u = (1.0 - sig) * ned_to_paper(va) + sig * ned_to_paper(vb)
+        if self._platform_msg is not None:
+            # the platform's message predicted (or taken back) to the samples' instant
+            tau = self.horizons.get("platform", 0.0) - 0.5 * (
+                self.horizons.get("A", 0.0) + self.horizons.get("B", 0.0)
             )
-            ok = r < TOUCHDOWN_TOL_M
-            self.gate.setdefault("checks", {})["touchdown_range"] = ok
-            self.gate["delivered"] = bool(self.gate.get("delivered")) and ok
-            self._goto("LAND", f"on the deck (range {r:.3f} m, height {height:.2f} m): disarming")
-            self._land_started = self.now_s()
+            mp, mv, ma = self._platform_msg
+            if tau >= 0.0:
+                ppc, pvc, _ = predict_platform(mp, mv, ma, tau)
+            else:
+                ppc, pvc = predict(mp, mv, ma, tau)
+        else:
+            st = self.feed.latest
+            assert st is not None and self.frame is not None
+            ppc, pvc = self.frame.from_local(st.origin, st.pos_ned), st.vel_ned
+        xp, xvp = ned_to_paper(ppc), ned_to_paper(pvc)
+        r = float(np.hypot(*(xp - p_u)))
+        v_rel = float(np.hypot(*(xvp - v_u)))
+        td = judge_touchdown(v_rel, r, case.sim.soft_speed, TOUCHDOWN_TOL_M)
+        self.tgate.contact(t)
+        xi = math.atan2(pa[1] - pb[1], pa[0] - pb[0])  # NED: atan2(E, N) = paper xi
+        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
+        length = float(np.hypot(*(pa[:2] - pb[:2])))
+        self.touchdown = {
+            "t_s": t,
+            "v_rel_mps": v_rel,
+            "range_m": r,
+            "link_error_deg": link_err,
+            "link_length_m": length,
+            "soft": td.soft,
+            "reason": td.reason,
+            "attempt": len(self.tgate.attempts),
+        }
+        self.terminal_info.update(
+            touchdown_t_s=t,
+            touchdown_range_m=r,
+            touchdown_v_rel_mps=v_rel,
+            touchdown_link_error_deg=link_err,
+            touchdown_link_length_m=length,
+        )
+        ok = r < TOUCHDOWN_TOL_M
+        self.gate.setdefault("checks", {})["touchdown_range"] = ok
+        self.gate.setdefault("checks", {})["touchdown_soft"] = td.soft
+        self.gate["delivered"] = bool(self.gate.get("delivered")) and ok and td.soft
+        if td.soft:
+            self._goto(
+                "LAND",
+                f"on the deck (range {r:.3f} m, v_rel {v_rel:.3f} m/s, height "
+                f"{height:.2f} m): disarming",
+            )
+        else:
+            self._event(td.reason, "ERROR")
+            self._goto("LAND", f"on the deck HARD ({td.reason}): disarming")
+        self._land_started = self.now_s()
 
     def _deliver(
         self,
@@ -838,12 +1125,14 @@ class Mission:
             "checks": checks,
             "delivered": all(checks.values()),
         }
+        self._approach = (angle_err, los_err)
         bad = [k for k, ok in checks.items() if not ok]
         self._goto(
             "TERMINAL",
             f"delivered at t = {t:.2f} s: r = {r:.4f} m, v_rel = {v_rel:.3f} m/s, "
             f"angle error {angle_err:.2f} deg, link error {link_err:.2f} deg"
-            + (f" (OUTSIDE tolerance: {', '.join(bad)})" if bad else ""),
+            + (f" (outside tolerance: {', '.join(bad)}; the gate holds the descent)" if bad else "")
+            + "; tracking the platform at the mission height",
         )
         if cfg.end == "hold":
             raise _EndHold("delivered; holding as asked")
@@ -1021,6 +1310,8 @@ class Mission:
                 "e_xi_deg": math.degrees(float(e_xi)),
                 "link_error_m": length - self.case.link.L,
                 "alt_m": -float(u3[2]),
+                "horizon_s": max(self.horizons.get("A", 0.0), self.horizons.get("B", 0.0)),
+                **self._rr_extra,
             },
             {"a_U": a_u, "a_A": a_a, "a_B": a_b},
         )
@@ -1082,8 +1373,13 @@ class Mission:
         from guidance.flight_summary import summarize
 
         series = {k: np.asarray(v) for k, v in self.series.items()}
-        outcome = "landed" if self.gate else ("aborted" if self.safety else "incomplete")
-        summary = summarize(self.case, series, bool(self.gate), outcome, self.cfg.dt)
+        td = self.touchdown
+        outcome = (
+            ("landed" if td["soft"] else "landed hard")
+            if td is not None
+            else ("aborted" if self.safety else "incomplete")
+        )
+        summary = summarize(self.case, series, td is not None, outcome, self.cfg.dt)
         if self.gate:
             summary.update(
                 {
@@ -1098,6 +1394,18 @@ class Mission:
                     "soft": self.gate["v_rel_mps"] < self.case.sim.soft_speed,
                 }
             )
+        if td is not None:  # judged on what the vehicles measured at contact
+            summary.update(
+                {
+                    "v_rel_final_mps": td["v_rel_mps"],
+                    "touchdown_speed_mps": td["v_rel_mps"],
+                    "soft": td["soft"],
+                    "hard_landing": not td["soft"],
+                    "touchdown": td,
+                }
+            )
+        else:
+            summary.update({"soft": False, "hard_landing": False, "touchdown": None})
         link_len = series.get("link_m")
         summary.update(
             {
@@ -1107,7 +1415,13 @@ class Mission:
                 "setpoint_mode": self.cfg.setpoint_mode,
                 "lockstep": self.cfg.lockstep,
                 "rate_hz": self.cfg.rate_hz,
-                "terminal": self.terminal_info,
+                "terminal": {
+                    **self.terminal_info,
+                    "gate": self.tgate.summary(),
+                    "stats": _timing_stats(self.terminal_hist),
+                },
+                "go_arounds": self.tgate.go_arounds,
+                "latency": self.latency_summary(),
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
@@ -1147,6 +1461,11 @@ def _why(link: AutopilotLink) -> str:
 
 class _EndHold(SafetyStop):
     """Not a fault: the mission ends in Hold because the user asked."""
+
+
+class _GateHold(_EndHold):
+    """The terminal gate gave up (attempts or time budget): a commanded hold away from
+    the deck, with the reason; not delivered."""
 
 
 def _clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:

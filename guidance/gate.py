@@ -6,10 +6,12 @@ beyond the paper, the descent onto the deck is allowed only while every check ho
 
     soft          relative speed |v_P - v_U| under the soft limit (SPEC: 0.2 m/s)
     range         r = |p_P - p_U| under the gate radius (entry) / the abort radius (descent)
+    (a descent is abandoned only at `angle_abort_deg` / `link_abort_deg`: hysteresis)
     landing_angle U's heading against the landing direction (theta_L for a stationary
-                  platform, the platform's heading for a moving one) under 1 deg; judged
-                  where a heading exists (|v_U| above `min_heading_speed`), and on a
-                  stationary platform at entry only (over the deck U is at rest)
+                  platform, the platform's heading for a moving one) under 1 deg; on a
+                  moving platform where a heading exists (|v_U| above
+                  `min_heading_speed`), on a stationary one at entry only (the approach;
+                  over the deck U is at rest)
     link          the link angle xi against xi_d under 1 deg (SPEC 5)
     los           the LOS error rho under its tolerance: stationary platform, entry only
     fresh         every state (A, B, platform) younger than `fresh_s`: a descent is never
@@ -49,6 +51,11 @@ class GateLimits:
     los_tol_deg: float = 0.5  # LOS error, stationary
     fresh_s: float = 0.2  # s: every state younger than this
     entry_margin: float = 0.8  # entry needs v_rel < entry_margin * soft_speed
+    # a descent is abandoned at these (hysteresis): the link controller's limit cycle
+    # (SPEC: about +-0.8 deg; measured over a 20 m/s platform about 2 deg, up to 3.6)
+    # would otherwise abandon every descent; the touchdown is reported against 1 deg
+    angle_abort_deg: float = 2.0
+    link_abort_deg: float = 5.0
     min_heading_speed: float = 0.5  # m/s: below it U has no heading to judge
 
     def __post_init__(self) -> None:
@@ -65,6 +72,9 @@ class GateLimits:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        for name, tol in (("angle_abort_deg", "angle_tol_deg"), ("link_abort_deg", "link_tol_deg")):
+            if not getattr(self, name) >= getattr(self, tol):
+                raise ValueError(f"{name}: must be >= {tol} (got {getattr(self, name)!r})")
         if not (0.0 < self.entry_margin <= 1.0):
             raise ValueError(f"entry_margin: must be in (0, 1] (got {self.entry_margin!r})")
         if self.r_abort < self.r_gate:
@@ -78,7 +88,8 @@ class GateState:
     r: float  # m, range U -> P
     v_rel: float  # m/s, |v_P - v_U|
     speed_u: float  # m/s, |v_U|
-    landing_angle_err_deg: float  # U's heading against the landing direction
+    landing_angle_err_deg: float | None  # U's heading against the landing direction; None:
+    # not judged (a stationary platform's approach after the first attempt)
     link_err_deg: float  # xi - xi_d
     los_err_deg: float | None  # rho; None on a moving platform
     ages_s: dict[str, float]  # "A", "B", "platform" -> age of the state used
@@ -117,18 +128,24 @@ def evaluate(s: GateState, lim: GateLimits, descent: bool) -> Verdict:
     put("soft", s.v_rel < v_lim, f"v_rel {s.v_rel:.3f} m/s >= {v_lim:.3f} m/s")
     r_lim = lim.r_abort if descent else lim.r_gate
     put("range", s.r < r_lim, f"range {s.r:.3f} m >= {r_lim:.3f} m")
-    judge_heading = s.speed_u >= lim.min_heading_speed and not (descent and s.stationary)
+    a_tol = lim.angle_abort_deg if descent else lim.angle_tol_deg
+    l_tol = lim.link_abort_deg if descent else lim.link_tol_deg
     a = s.landing_angle_err_deg
+    judge_heading = (
+        a is not None
+        and (s.stationary or s.speed_u >= lim.min_heading_speed)
+        and not (descent and s.stationary)
+    )
     put(
         "landing_angle",
-        not judge_heading or abs(a) < lim.angle_tol_deg,
-        f"landing angle error {a:.2f} deg (tolerance {lim.angle_tol_deg:g})",
+        not judge_heading or abs(a) < a_tol,  # type: ignore[arg-type]
+        f"landing angle error {a if a is not None else math.nan:.2f} deg (tolerance {a_tol:g})",
     )
     e = s.link_err_deg
     put(
         "link",
-        abs(e) < lim.link_tol_deg,
-        f"link error {e:.2f} deg (tolerance {lim.link_tol_deg:g})",
+        abs(e) < l_tol,
+        f"link error {e:.2f} deg (tolerance {l_tol:g})",
     )
     los = s.los_err_deg
     put(

@@ -47,8 +47,11 @@ def test_a_good_state_passes_entry_and_descent() -> None:
         ({"v_rel": 0.2}, "soft", False, False),
         ({"r": 0.2}, "range", False, True),
         ({"r": 0.31}, "range", False, False),
-        ({"landing_angle_err_deg": -1.2}, "landing_angle", False, False),
-        ({"link_err_deg": 1.0}, "link", False, False),
+        ({"landing_angle_err_deg": -1.2}, "landing_angle", False, True),  # hysteresis
+        ({"landing_angle_err_deg": -2.1}, "landing_angle", False, False),
+        ({"link_err_deg": 1.0}, "link", False, True),
+        ({"link_err_deg": 4.9}, "link", False, True),
+        ({"link_err_deg": 5.0}, "link", False, False),
         ({"ages_s": {"A": 0.02, "B": 0.25, "platform": 0.01}}, "fresh", False, False),
         ({"ages_s": {"A": 0.02, "B": 0.02, "platform": math.inf}}, "fresh", False, False),
         ({"v_rel": math.nan}, "soft", False, False),
@@ -67,7 +70,8 @@ def test_each_check_fails_alone(change, check, entry_ok, descent_ok) -> None:
 def test_heading_is_judged_only_where_one_exists() -> None:
     slow = replace(GOOD, speed_u=0.1, landing_angle_err_deg=40.0)
     assert evaluate(slow, LIM, False).checks["landing_angle"]
-    st = replace(GOOD, stationary=True, los_err_deg=0.6, landing_angle_err_deg=3.0)
+    assert evaluate(replace(GOOD, landing_angle_err_deg=None), LIM, False).ok
+    st = replace(GOOD, stationary=True, speed_u=0.08, los_err_deg=0.6, landing_angle_err_deg=3.0)
     entry = evaluate(st, LIM, False)
     assert not entry.checks["los"] and not entry.checks["landing_angle"]
     # over a stationary deck U is at rest: approach angles are judged at entry only
@@ -79,6 +83,8 @@ def test_limits_are_checked() -> None:
         GateLimits(r_gate=0.5, r_abort=0.3)
     with pytest.raises(ValueError, match="soft_speed"):
         GateLimits(soft_speed=0.0)
+    with pytest.raises(ValueError, match="link_abort_deg"):
+        GateLimits(link_abort_deg=0.5)
     with pytest.raises(ValueError, match="entry_margin"):
         GateLimits(entry_margin=1.5)
 
