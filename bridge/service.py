@@ -914,7 +914,8 @@ class Mission:
                     cmd.a_b,
                 )
                 return
-        self._terminal_cycle(t, pa, pb, pp, ap, meas, xp, xvp, v_u, target_down)
+        guided = (xa, xva, xb, xvb, p_u, v_u)  # the reference in track/reference mode
+        self._terminal_cycle(t, pa, pb, pp, ap, meas, guided, xp, xvp, target_down)
 
     def _terminal_cycle(
         self,
@@ -924,21 +925,30 @@ class Mission:
         pp: np.ndarray,
         ap: np.ndarray,
         meas: tuple[np.ndarray, ...],
+        guided: tuple[np.ndarray, ...],
         xp: np.ndarray,
         xvp: np.ndarray,
-        v_guided: np.ndarray,
         target_down: float,
     ) -> None:
         """TERMINAL: track the platform; descend only while the gate's checks hold
-        (guidance.gate), go around and retry when one fails, hold after the last."""
+        (guidance.gate), go around and retry when one fails, hold after the last.
+        The gate judges the measured (predicted) states. The tracking law closes U's
+        loop on the measured U (over a 20 m/s platform the vehicles lag their reference
+        by about 0.3 m: tracking the reference would never bring the measured range
+        under the gate's) and the link's on the guided link (the formation reference in
+        track/reference mode: the measured angle in that loop amplifies its limit
+        cycle beyond 5 deg)."""
         cfg, case = self.cfg, self.case
-        xa, xva, xb, xvb, p_u, v_u = meas
+        ga, gva, gb, gvb, _gp_u, gv_u = guided
+        mp_u, mv_u = meas[4], meas[5]
+        gxi = math.atan2(ga[1] - gb[1], ga[0] - gb[0])
+        e = np.array([math.cos(gxi), math.sin(gxi)])
+        dv = gva - gvb
+        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(float(np.hypot(*(ga - gb))), 1e-9)
+        tc = terminal_command(self.guidance.plan, mp_u, mv_u, gxi, omega, xp, xvp, ned_to_paper(ap))
+        v_guided = gv_u
+        xa, _xva, xb, _xvb, p_u, v_u = meas
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        e = np.array([math.cos(xi), math.sin(xi)])
-        length = float(np.hypot(*(xa - xb)))
-        dv = xva - xvb
-        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
-        tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
         deck = float(pp[2])
         height = min(deck - float(pa[2]), deck - float(pb[2]))
         stationary = case.kind == "stationary"

@@ -7,6 +7,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -53,11 +54,13 @@ def fly_in_process(
     platform_fault_at_s: float = math.inf,
     platform_origin: Any = None,
     inject: Callable[[Emulator, dict[str, float]], bool] | None = None,
+    platform_inject: Callable[[Emulator, PlatformPublisher, dict[str, float]], bool] | None = None,
     **mission: Any,
 ) -> Flight:
     """One lockstep mission against an in-process emulator and platform publisher.
 
-    `inject(emu, record)` is polled from a thread until it returns True (fault injection).
+    `inject(emu, record)` is polled from a thread until it returns True (fault injection);
+    `platform_inject(emu, publisher, record)` likewise, with the platform publisher.
     """
     pa, pb = free_port(), free_port()
     zp = free_port(__import__("socket").SOCK_STREAM)
@@ -104,11 +107,13 @@ def fly_in_process(
     emu = Emulator(emu_cfg).start()
     record: dict[str, float] = {}
     stop = threading.Event()
-    if inject is not None:
+    for fn in (inject, None if platform_inject is None else partial(platform_inject, pub=_pub)):
+        if fn is None:
+            continue
 
-        def poll() -> None:
+        def poll(fn: Callable[..., bool] = fn) -> None:
             while not stop.is_set():
-                if inject(emu, record):
+                if fn(emu, record=record):
                     return
                 time.sleep(0.002)
 

@@ -1,0 +1,101 @@
+"""Faults during the descent, while the vehicles are within 1 m of the deck: telemetry
+loss, platform feed loss, a platform that brakes or swerves. Each ends in a go-around or
+a hold above the deck, never a hard touchdown (issue 12). M1: the platform at 20 m/s."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from bridge_helpers import MANEUVERING, case_of, fly_in_process
+
+NEAR_M = 1.0  # "within 1 m of the deck" (deck at NED down 0)
+
+
+def _near(emu) -> bool:
+    return all(-emu.truth(i).pos_world[2] < NEAR_M for i in (0, 1))
+
+
+def _when_near(action):
+    def inject(emu, record, pub=None) -> bool:
+        if not _near(emu):
+            return False
+        record["t_s"] = emu.time_ms / 1000.0
+        record["height_m"] = min(-emu.truth(i).pos_world[2] for i in (0, 1))
+        action(emu) if pub is None else action(pub)
+        return True
+
+    return inject
+
+
+def _fly(tmp_path, **kw):
+    case = case_of(MANEUVERING, "M1")
+    return fly_in_process(case, tmp_path, end="land", response="px4", **kw)
+
+
+def _never_hard(fl) -> dict:
+    s = fl.outcome.summary
+    assert "t_s" in fl.injected, "the fault was never injected (no descent below 1 m)"
+    assert 0.0 < fl.injected["height_m"] < NEAR_M
+    assert not s["hard_landing"], s["touchdown"]
+    td = s["touchdown"]
+    assert td is None or (td["soft"] and td["v_rel_mps"] < 0.2), td
+    assert fl.outcome.reason != "mission complete" or (td is not None and td["soft"])
+    return s
+
+
+def _held_above_the_deck(fl) -> None:
+    """Ended in a commanded hold with both vehicles airborne, none touched down."""
+    s = fl.outcome.summary
+    assert fl.outcome.state in ("HOLD", "ABORTED") and s["safety"]["reason"]
+    assert s["touchdown"] is None
+    for i in (0, 1):
+        tr = fl.emu.truth(i)
+        assert not tr.on_ground and tr.armed, (i, tr)
+        assert tr.mode == (4, 3)  # AUTO.LOITER
+
+
+def _events(s, part: str) -> list[str]:
+    return [e["text"] for e in s["events"] if part in e["text"]]
+
+
+@pytest.mark.slow
+def test_telemetry_loss_near_the_deck_goes_around_then_holds(tmp_path) -> None:
+    fl = _fly(tmp_path, inject=_when_near(lambda e: e.set_telemetry(1, False)))
+    s = _never_hard(fl)
+    # the gate's freshness bound (0.2 s) abandons the descent before the safety
+    # timeout (0.3 s) holds: a go-around first, then the hold, in the air
+    abandoned = _events(s, "abandoned")
+    assert abandoned and "B state" in abandoned[0] and "old" in abandoned[0], abandoned
+    assert "B: telemetry" in fl.outcome.reason
+    _held_above_the_deck(fl)
+
+
+@pytest.mark.slow
+def test_platform_feed_loss_near_the_deck_goes_around_then_holds(tmp_path) -> None:
+    def stop(pub) -> None:
+        pub.fault, pub.fault_at_s = "stop", -math.inf
+
+    fl = _fly(tmp_path, platform_inject=_when_near(stop))
+    s = _never_hard(fl)
+    abandoned = _events(s, "abandoned")
+    assert abandoned and "platform state" in abandoned[0], abandoned
+    assert "platform" in fl.outcome.reason
+    _held_above_the_deck(fl)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["brake", "swerve"])
+def test_platform_maneuver_near_the_deck_goes_around(tmp_path, fault: str) -> None:
+    fl = _fly(tmp_path, platform_inject=_when_near(lambda pub: pub.trigger(fault)))
+    s = _never_hard(fl)
+    gate = s["terminal"]["gate"]
+    assert gate["go_arounds"] >= 1, gate
+    first = gate["attempts"][0]
+    assert first["result"] == "abandoned" and first["min_height_m"] < NEAR_M, first
+    # then: delivered softly on a retry, or a commanded hold away from the deck
+    if s["touchdown"] is None:
+        assert fl.outcome.state == "HOLD" and "gate:" in fl.outcome.reason
+        _held_above_the_deck(fl)
+    else:
+        assert s["touchdown"]["attempt"] >= 2 and s["touchdown"]["soft"]
