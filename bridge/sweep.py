@@ -6,12 +6,19 @@ response, rigid payload) in this process, one `Relay` in front of each vehicle, 
 simulated platform on the mission clock, the bridge's `Mission` flying the whole mission as
 `tandem demo` does (take-off, guidance, descent onto the platform, disarm). Each run is classified:
 
-    delivered  softly (relative speed under the scenario's soft speed at the gate) and
-               landed on the platform, disarmed; `spec` says whether every SPEC tolerance
-               (landing angle, link angle, LOS, touchdown range) held too
-    held       not delivered, but it ended in a commanded hold (safety reason given)
-    failed     anything else: an exception, a hold not confirmed, or a vehicle that is
-               neither in Hold nor landed nor braking on a zero-velocity setpoint
+    delivered  softly (relative speed the vehicles measured at contact under the
+               scenario's soft speed) and landed on the platform, disarmed; `spec` says
+               whether every SPEC tolerance (landing angle, link angle, LOS, touchdown
+               range) held too
+    held       not delivered, but it ended in a commanded hold (reason given): a safety
+               stop, or the terminal gate giving up after its attempts (go-arounds)
+    failed     anything else: a hard touchdown (never "complete"), an exception, a hold
+               not confirmed, or a vehicle that is neither in Hold nor landed nor braking
+               on a zero-velocity setpoint
+
+Seeds: every (cell, mission) is flown with several seeds (`run_sweep(seeds=...)`; the
+relays' RNG is seeded seed * 1000 + i); `aggregate` reports per cell the delivery rate
+with its Wilson 95 % interval, the worst touchdown speed, go-arounds and hard landings.
 
 The last check is made on the emulator's truth after the run ("never a vehicle left
 accelerating on a stale setpoint"): each vehicle is disarmed on the ground, or in
@@ -45,6 +52,8 @@ from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from bridge.links import HOLD, AutopilotLink
 from bridge.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
@@ -193,7 +202,7 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     s = oc.summary
     safe = all(ok for ok, _ in ends)
     landed = oc.state == "DONE" and all(w == "landed, disarmed" for _, w in ends)
-    if safe and landed and s.get("soft"):
+    if safe and landed and s.get("soft") and not s.get("hard_landing"):
         result = "delivered"  # softly; `spec` says whether inside the SPEC tolerances
     elif safe and oc.state in ("HOLD", "ABORTED") and s.get("safety"):
         result = "held"
@@ -214,6 +223,13 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
         "landing_angle_error_deg": s.get("landing_angle_error_deg"),
         "link_error_deg": s.get("link_error_deg"),
         "touchdown_range_m": (s.get("terminal") or {}).get("touchdown_range_m"),
+        "touchdown_v_rel_mps": (s.get("touchdown") or {}).get("v_rel_mps"),
+        "hard_landing": bool(s.get("hard_landing")),
+        "go_arounds": s.get("go_arounds", 0),
+        "attempts": len(((s.get("terminal") or {}).get("gate") or {}).get("attempts", [])),
+        "one_way_latency_s": {
+            k: (s.get("latency") or {}).get(k, {}).get("one_way_s") for k in ("A", "B")
+        },
         "wall_s": round(wall, 2),
         "sim_s": sim_s,
         "emulator_stalls": stalls,
@@ -238,13 +254,17 @@ def run_sweep(
     jobs: int = 2,
     missions: tuple[tuple[str, str], ...] = MISSIONS,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    seeds: Iterable[int] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every mission in every cell (`jobs` processes); rows in grid order."""
+    """Every mission in every cell with every seed (`seeds`, default just `seed`;
+    `jobs` processes); rows in grid order, seeds innermost."""
+    seed_list = [seed] if seeds is None else list(seeds)
     work = []
     for k, cell in enumerate(cells):
         for scenario, case_name in missions:
-            d = out / "runs" / f"{k:02d}_{case_name}"
-            work.append((scenario, case_name, cell, seed, str(d)))
+            for sd in seed_list:
+                d = out / "runs" / f"{k:02d}_{case_name}_s{sd}"
+                work.append((scenario, case_name, cell, sd, str(d)))
     rows: list[dict[str, Any]] = []
     if jobs <= 1:
         for w in work:
@@ -263,6 +283,83 @@ def run_sweep(
 # -- reports ---------------------------------------------------------------------------
 
 
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval (95 % by default) of a proportion k / n; (0, 1) if n = 0.
+    Unlike the normal approximation it stays inside [0, 1] and is honest at k = 0 or n."""
+    if n <= 0:
+        return 0.0, 1.0
+    if not 0 <= k <= n:
+        raise ValueError(f"k: must be in [0, n = {n}] (got {k})")
+    p = k / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (cell, mission) over its seeds: runs, delivered (rate and Wilson 95 %), held,
+    failed, hard landings, the worst touchdown speed, go-arounds. Grid order kept."""
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for r in rows:
+        key = (r["loss"], r["jitter_ms"], r["dup_reorder"], r["case"])
+        groups.setdefault(key, []).append(r)
+    out = []
+    for (loss, jitter, dr, case), rs in groups.items():
+        n = len(rs)
+        k = sum(r["result"] == "delivered" for r in rs)
+        lo, hi = wilson(k, n)
+        tds = [r["touchdown_v_rel_mps"] for r in rs if r.get("touchdown_v_rel_mps") is not None]
+        out.append(
+            {
+                "loss": loss,
+                "jitter_ms": jitter,
+                "dup_reorder": dr,
+                "case": case,
+                "runs": n,
+                "seeds": sorted(r["seed"] for r in rs),
+                "delivered": k,
+                "spec": sum(bool(r.get("spec")) for r in rs),
+                "held": sum(r["result"] == "held" for r in rs),
+                "failed": sum(r["result"] == "failed" for r in rs),
+                "hard_landings": sum(bool(r.get("hard_landing")) for r in rs),
+                "rate": k / n,
+                "ci95": (lo, hi),
+                "worst_touchdown_mps": max(tds) if tds else None,
+                "go_arounds": sum(int(r.get("go_arounds") or 0) for r in rs),
+                "reasons": sorted(
+                    {str(r.get("reason", ""))[:60] for r in rs if r["result"] != "delivered"}
+                ),
+            }
+        )
+    return out
+
+
+def markdown_cells(agg: list[dict[str, Any]]) -> str:
+    """The multi-seed table: one line per cell and mission."""
+    head = (
+        "| loss | jitter [ms] | dup+reorder | case | runs | delivered | rate [95 % CI] | "
+        "SPEC | held | hard | worst touchdown [m/s] | go-arounds | not delivered: why |\n"
+        "|---:|---:|:---:|:---|---:|---:|:---|---:|---:|---:|---:|---:|:---|\n"
+    )
+    lines = []
+    for a in agg:
+        lo, hi = a["ci95"]
+        why = "; ".join(a["reasons"])[:90].replace("|", "/")
+        lines.append(
+            f"| {a['loss']:.0%} | {a['jitter_ms']:g} | {'on' if a['dup_reorder'] else 'off'} "
+            f"| {a['case']} | {a['runs']} | {a['delivered']} "
+            f"| {a['rate']:.0%} [{lo:.0%}, {hi:.0%}] | {a['spec']} | {a['held']} "
+            f"| {a['hard_landings']} | {_f(a['worst_touchdown_mps'], '.3f')} "
+            f"| {a['go_arounds']} | {why} |"
+        )
+    runs = sum(a["runs"] for a in agg)
+    hard = sum(a["hard_landings"] for a in agg)
+    dlv = sum(a["delivered"] for a in agg)
+    foot = f"\n\n{len(agg)} cells x missions, {runs} runs: delivered {dlv}, hard landings {hard}\n"
+    return head + "\n".join(lines) + foot
+
+
 def _f(x: Any, fmt: str) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
@@ -270,20 +367,23 @@ def _f(x: Any, fmt: str) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One line per cell and mission: outcome, landing errors, time to land."""
     head = (
-        "| loss | jitter [ms] | dup+reorder | case | result | SPEC | t_land [s] | r [m] | "
-        "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | wall [s] | reason |\n"
-        "|---:|---:|:---:|:---|:---|:---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
+        "| loss | jitter [ms] | dup+reorder | case | seed | result | SPEC | t_land [s] | r [m] | "
+        "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | go-arounds | "
+        "wall [s] | reason |\n"
+        "|---:|---:|:---:|:---|---:|:---|:---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
     )
     lines = []
     for r in rows:
         reason = "" if r["result"] == "delivered" else str(r.get("reason", ""))[:70]
         lines.append(
             f"| {r['loss']:.0%} | {r['jitter_ms']:g} | {'on' if r['dup_reorder'] else 'off'} "
-            f"| {r['case']} | {r['result']} | {'yes' if r.get('spec') else 'no'} "
+            f"| {r['case']} | {r.get('seed', '-')} | {r['result']} "
+            f"| {'yes' if r.get('spec') else 'no'} "
             f"| {_f(r.get('t_land_s'), '.2f')} "
             f"| {_f(r.get('r_final_m'), '.3f')} | {_f(r.get('v_rel_final_mps'), '.3f')} "
             f"| {_f(r.get('landing_angle_error_deg'), '.2f')} "
             f"| {_f(r.get('link_error_deg'), '.2f')} | {_f(r.get('touchdown_range_m'), '.3f')} "
+            f"| {r.get('go_arounds', '-')} "
             f"| {_f(r.get('wall_s'), '.1f')} | {reason.replace('|', '/')} |"
         )
     counts = {o: sum(r["result"] == o for r in rows) for o in OUTCOMES}
@@ -292,42 +392,44 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def heatmap(rows: list[dict[str, Any]], path: Path) -> Path:
-    """A panel per (mission, dup/reorder): loss x jitter, colour = outcome, text = t_land."""
+    """A panel per (mission, dup/reorder): loss x jitter, colour = delivery rate over the
+    seeds, text = delivered/runs, go-arounds (G) and hard landings (H, red frame)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
 
-    cases = sorted({r["case"] for r in rows}, key=lambda c: (c != "thetaL-90", c))
-    drs = sorted({r["dup_reorder"] for r in rows})
-    losses = sorted({r["loss"] for r in rows})
-    jitters = sorted({r["jitter_ms"] for r in rows})
-    cmap = ListedColormap(["#4caf50", "#ffb300", "#e53935", "#eeeeee"])
+    agg = aggregate(rows)
+    cases = sorted({a["case"] for a in agg}, key=lambda c: (c != "thetaL-90", c))
+    drs = sorted({a["dup_reorder"] for a in agg})
+    losses = sorted({a["loss"] for a in agg})
+    jitters = sorted({a["jitter_ms"] for a in agg})
     fig, axes = plt.subplots(len(cases), len(drs), figsize=(4.2 * len(drs), 3.4 * len(cases)),
                              squeeze=False)  # fmt: skip
     for ci, case in enumerate(cases):
         for di, dr in enumerate(drs):
             ax = axes[ci][di]
-            z = [[3.0] * len(jitters) for _ in losses]
-            text = [[""] * len(jitters) for _ in losses]
-            for r in rows:
-                if r["case"] != case or r["dup_reorder"] != dr:
+            z = np.full((len(losses), len(jitters)), np.nan)
+            for a in agg:
+                if a["case"] != case or a["dup_reorder"] != dr:
                     continue
-                i, j = losses.index(r["loss"]), jitters.index(r["jitter_ms"])
-                z[i][j] = float(OUTCOMES.index(r["result"]))
-                t = r.get("t_land_s")
-                text[i][j] = r["result"][0].upper() + ("" if t is None else f"\n{t:.1f} s")
-            ax.imshow(z, cmap=cmap, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
-            for i in range(len(losses)):
-                for j in range(len(jitters)):
-                    ax.text(j, i, text[i][j], ha="center", va="center", fontsize=8)
+                i, j = losses.index(a["loss"]), jitters.index(a["jitter_ms"])
+                z[i, j] = a["rate"]
+                text = f"{a['delivered']}/{a['runs']}"
+                if a["go_arounds"]:
+                    text += f"\nG{a['go_arounds']}"
+                if a["hard_landings"]:
+                    text += f" H{a['hard_landings']}"
+                    ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
+                                               edgecolor="red", linewidth=2))  # fmt: skip
+                ax.text(j, i, text, ha="center", va="center", fontsize=8)
+            ax.imshow(z, cmap="RdYlGn", vmin=0.0, vmax=1.0, origin="lower", aspect="auto")
             ax.set_xticks(range(len(jitters)), [f"{j:g}" for j in jitters])
             ax.set_yticks(range(len(losses)), [f"{lo:.0%}" for lo in losses])
             ax.set_xlabel("jitter [ms] (each way, sim time)")
             ax.set_ylabel("loss (each way)")
             ax.set_title(f"{case}, dup+reorder {'on' if dr else 'off'}", fontsize=10)
-    fig.suptitle("D delivered softly / H held safely / F failed; t = time to land")
+    fig.suptitle("delivered softly / runs (colour: rate); G go-arounds, H hard landings")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -336,8 +438,17 @@ def heatmap(rows: list[dict[str, Any]], path: Path) -> Path:
 
 def write_reports(rows: list[dict[str, Any]], out: Path, meta: dict[str, Any]) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "sweep.json", "md": out / "sweep.md", "png": out / "sweep.png"}
-    paths["json"].write_text(json.dumps({"meta": meta, "rows": rows}, indent=1, default=str))
+    paths = {
+        "json": out / "sweep.json",
+        "md": out / "sweep.md",
+        "cells": out / "cells.md",
+        "png": out / "sweep.png",
+    }
+    agg = aggregate(rows)
+    paths["json"].write_text(
+        json.dumps({"meta": meta, "cells": agg, "rows": rows}, indent=1, default=str)
+    )
     paths["md"].write_text(markdown(rows))
+    paths["cells"].write_text(markdown_cells(agg))
     heatmap(rows, paths["png"])
     return paths
