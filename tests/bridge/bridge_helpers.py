@@ -55,6 +55,7 @@ def fly_in_process(
     platform_origin: Any = None,
     inject: Callable[[Emulator, dict[str, float]], bool] | None = None,
     platform_inject: Callable[[Emulator, PlatformPublisher, dict[str, float]], bool] | None = None,
+    lockstep_timeout_s: float | None = None,
     **mission: Any,
 ) -> Flight:
     """One lockstep mission against an in-process emulator and platform publisher.
@@ -79,7 +80,7 @@ def fly_in_process(
         ),
         coupling=coupling,
         lockstep=True,
-        lockstep_timeout_s=5.0 if airborne else 0.25,
+        lockstep_timeout_s=lockstep_timeout_s or (5.0 if airborne else 0.25),
         airborne=airborne,
     )
     emu_cfg = config_from_case(case, base, altitude_m=10.0)
