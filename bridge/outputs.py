@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from bridge.provenance import provenance
+
 
 class OutputExistsError(FileExistsError):
     """The output directory is not empty and `force` was not given."""
@@ -48,9 +50,18 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+STAMPED = ("summary.json", "pil.json")  # run summaries: they carry `provenance`
+
+
 def write_json(path: str | Path, obj: Any) -> Path:
-    """Write `obj` as indented JSON (inf/NaN -> null), atomically."""
+    """Write `obj` as indented JSON (inf/NaN -> null), atomically.
+
+    A run summary (a dict written to one of `STAMPED`) gets a `provenance` field (package,
+    version, git commit) unless it has one, so every result names the code that made it.
+    """
     path = Path(path)
+    if path.name in STAMPED and isinstance(obj, dict) and "provenance" not in obj:
+        obj = {**obj, "provenance": provenance()}
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w", encoding="utf-8") as f:

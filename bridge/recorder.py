@@ -5,7 +5,8 @@ Entities (3D in the common NED frame, view coordinates FRD = North, East, Down):
 segment), `/world/trail/{U,A,B,P}` (paths, refreshed every second and at the end);
 time series under `/series/...`: S1, S_los (S2 or S3), S_xi, r, theta_deg, rho_deg,
 e_xi_deg, link_error_m, a_U, a_A, a_B (x, y), altitude; `/events` the state machine's
-transitions as text. Timelines: `t` (engagement time, vehicle clock) and `cycle`.
+transitions as text; `/provenance` the package version and git commit (static).
+Timelines: `t` (engagement time, vehicle clock) and `cycle`.
 
 Per-cycle rows are buffered and sent columnar (`send_columns`) once per `flush_every`
 cycles: one call per entity instead of one per entity per cycle, which keeps the 100 Hz
@@ -14,11 +15,14 @@ loop's recording cost to microseconds. `save()` is called before anything is log
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from bridge.provenance import provenance
 
 SCALARS = (
     "S1",
@@ -71,6 +75,12 @@ class Recorder:
         if connect:
             self.rec.connect_grpc(connect, default_blueprint=blueprint())
         self.rec.log("/world", rr.ViewCoordinates.FRD, static=True)
+        # which code made this recording (package version, git commit)
+        self.rec.log(
+            "/provenance",
+            rr.TextDocument(json.dumps(provenance(), indent=2), media_type="text/plain"),
+            static=True,
+        )
         for key in VECTORS:
             self.rec.log(f"/series/{key}", rr.SeriesLines(names=["x", "y"]), static=True)
         colors = {"A": (230, 80, 60), "B": (60, 120, 230), "U": (240, 200, 40), "P": (40, 200, 90)}
