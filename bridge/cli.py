@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from guidance.argv import ArgumentParser
+
 COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_sim",
     "sim_autopilot.cli",
@@ -24,7 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every registered sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="tandem",
         description="tandem-lift: equivalent-agent guidance of two UAVs carrying one payload.",
     )

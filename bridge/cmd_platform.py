@@ -22,6 +22,7 @@ from bridge.frames import Geodetic
 from bridge.platform import CLOCK_KEY, DEFAULT_KEY, open_session
 from bridge.platform_sim import DEFAULT_ORIGIN, FAULTS, PlatformPublisher, Profile, load_profile
 from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
+from guidance.argv import lat_lon_alt
 from guidance.scenarios import ScenarioError, load_scenario
 
 MANEUVERING = "scenarios/paper-maneuvering.toml"
@@ -29,13 +30,8 @@ STATIONARY = "scenarios/paper-stationary.toml"
 
 
 def _origin(text: str) -> Geodetic:
-    try:
-        lat, lon, alt = (float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON,ALT") from None
-    if not (all(map(math.isfinite, (lat, lon, alt))) and abs(lat) <= 90 and abs(lon) <= 180):
-        raise argparse.ArgumentTypeError(f"{text!r}: needs finite |LAT| <= 90, |LON| <= 180")
-    return Geodetic(lat, lon, alt)
+    """--origin LAT,LON,ALT (south/west negative; `guidance.argv` takes `--origin -33.8,...`)."""
+    return Geodetic(*lat_lon_alt(text))
 
 
 def check_args(args: argparse.Namespace) -> None:

@@ -39,3 +39,20 @@ def reproject(lat0_deg: float, lon0_deg: float, north: float, east: float) -> tu
     lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
     lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
     return math.degrees(lat), math.degrees(lon)
+
+
+def parse_lat_lon_alt(text: str) -> tuple[float, float, float]:
+    """`"LAT,LON,ALT"` (degrees, degrees, metres AMSL) -> floats; south and west negative.
+
+    ValueError names the rule: three comma-separated finite numbers, |LAT| <= 90,
+    |LON| <= 180.
+    """
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"{text!r}: expected LAT,LON,ALT") from None
+    if not all(map(math.isfinite, (lat, lon, alt))):
+        raise ValueError(f"{text!r}: LAT, LON and ALT must be finite")
+    if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        raise ValueError(f"{text!r}: needs |LAT| <= 90, |LON| <= 180")
+    return lat, lon, alt

@@ -22,16 +22,15 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from guidance.argv import lat_lon_alt
 from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
 from sim_autopilot.params import RESPONSES
 
 
 def _origin(text: str) -> Origin:
-    try:
-        lat, lon, alt = (float(x) for x in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"origin {text!r}: expected LAT,LON,ALT") from exc
+    """LAT,LON,ALT (south/west negative; `guidance.argv` takes `--origin -33.8,...`)."""
+    lat, lon, alt = lat_lon_alt(text)
     try:
         return Origin(lat, lon, alt)
     except ValueError as exc:
@@ -132,7 +131,10 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         who, _, text = item.partition(":")
         if not who.isdigit() or not 0 <= int(who) < n:
             raise ValueError(f"--vehicle-origin {item!r}: vehicle index must be in [0, {n - 1}]")
-        origins[int(who)] = _origin(text)
+        try:
+            origins[int(who)] = _origin(text)
+        except argparse.ArgumentTypeError as exc:
+            raise ValueError(f"--vehicle-origin {item!r}: {exc}") from None
     L = args.link_length if args.link_length is not None else 2.0
     binds = args.bind_ports or [args.bind_base + i for i in range(n)]
     tgts = args.target_ports or [args.target_base + i for i in range(n)]
