@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 
+from bridge.provenance import version_line
 from guidance.argv import ArgumentParser
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -21,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "bridge.cmd_demo",
     "bridge.cmd_pil",
     "bridge.cmd_netem",
+    "bridge.cmd_scenarios",
 )
 
 
@@ -29,6 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
         prog="tandem",
         description="tandem-lift: equivalent-agent guidance of two UAVs carrying one payload.",
+    )
+    parser.add_argument(
+        "--version", action="version", version=version_line(), help="print the version and exit"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:

@@ -22,9 +22,8 @@ from typing import Any
 from bridge.outputs import OutputExistsError, run_dir, write_json
 from guidance.laws import LAWS
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_GAINS = ROOT / "scenarios" / "baseline-gains.toml"
-DEFAULT_STATIONARY = ROOT / "scenarios" / "paper-stationary.toml"
+DEFAULT_GAINS = "baseline-gains"  # shipped files (guidance.shipped), found from anywhere
+DEFAULT_STATIONARY = "paper-stationary"
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -38,6 +38,7 @@ from guidance.baseline import GAIN_RANGES, BaselineGains
 from guidance.metrics import EIGHT
 from guidance.montecarlo import draw, failure_reasons
 from guidance.scenarios import Case, Scenario
+from guidance.shipped import not_shipped_hint, resolve
 from guidance.sim import SimResult, simulate_batch
 
 COMPARED = ("paper", "baseline", "smooth")
@@ -252,11 +253,12 @@ def parse_gains(text: str, source: str) -> BaselineGains:
 
 
 def load_gains(path: str | Path) -> BaselineGains:
-    p = Path(path)
+    """Read a baseline-gains file: a path, or a shipped name (`baseline-gains`)."""
+    p = resolve(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"{p}: cannot read: {exc.strerror}") from None
+        raise ValueError(f"{p}: cannot read: {exc.strerror}{not_shipped_hint(p)}") from None
     return parse_gains(text, str(p))
 
 

@@ -50,6 +50,7 @@ import numpy as np
 
 from guidance.laws import LAWS
 from guidance.scenarios import TABLES, Case, ScenarioError, scenario_from_dict
+from guidance.shipped import not_shipped_hint, resolve
 from guidance.sim import FLAGS, simulate_batch
 
 SAMPLE_KEYS = ("landing_angle_deg", "range_m", "los_deg", "heading_deg", "speed_mps", "xi0_deg")
@@ -195,14 +196,16 @@ def parse_montecarlo_spec(
 
 
 def load_montecarlo_spec(path: str | Path) -> MonteCarloSpec:
-    """Read a spec file and its base scenario (the path is relative to the spec)."""
-    p = Path(path)
+    """Read a spec file (a path or a shipped name) and its base scenario (relative to it)."""
+    p = resolve(path)
 
     def read(q: Path) -> dict[str, Any]:
         try:
             return tomllib.loads(q.read_text(encoding="utf-8"))
         except OSError as exc:
-            raise MonteCarloError(f"{q}: cannot read: {exc.strerror}") from None
+            raise MonteCarloError(
+                f"{q}: cannot read: {exc.strerror}{not_shipped_hint(q)}"
+            ) from None
         except tomllib.TOMLDecodeError as exc:
             raise MonteCarloError(f"{q}: not valid TOML: {exc}") from None
 

@@ -23,6 +23,7 @@ from guidance.gains import Gains, SmoothLayers
 from guidance.laws import LAWS
 from guidance.limits import SCHEMES, Envelope, Limits
 from guidance.platform import Maneuver
+from guidance.shipped import not_shipped_hint, resolve
 
 KINDS = ("stationary", "maneuvering")
 TABLES = (
@@ -434,10 +435,10 @@ def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and parse a scenario file."""
-    p = Path(path)
+    """Read and parse a scenario file: a path, or a shipped name (`guidance.shipped`)."""
+    p = resolve(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+        raise ScenarioError(f"{p}: cannot read: {exc.strerror}{not_shipped_hint(p)}") from None
     return parse_scenario(text, str(p))
