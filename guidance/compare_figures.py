@@ -65,7 +65,11 @@ def bar_charts(cmp: Comparison) -> dict[str, Figure]:
         for ax, key in zip(axs, keys, strict=True):
             _bars(ax, cmp, key)
         handles = [Patch(color=COLORS[law], label=law) for law in COMPARED]
-        axs[0].legend(handles=handles, fontsize=8)
+        handles.append(Patch(facecolor="none", edgecolor="gray", hatch="//",
+                             label="never (drawn to the landing time)"))  # fmt: skip
+        for ax in axs:  # headroom above the bars for the legend
+            ax.set_ylim(top=ax.get_ylim()[1] * 1.3)
+            ax.legend(handles=handles, fontsize=7, ncol=2, loc="upper center")
         if name == "convergence":
             fig.suptitle("Convergence times (stay below eps = 0.001 until landing; hatched = "
                          "never, drawn to the landing time)", fontsize=10)  # fmt: skip
@@ -105,7 +109,7 @@ def trajectories_figure(cmp: Comparison) -> Figure:
             lw = 2.4 if law == "paper" else 1.1  # paper under smooth: they overlap far out
             ax.plot(s["y_u"], s["x_u"], color=COLORS[law], ls=_STYLES[j % len(_STYLES)], lw=lw,
                     label=f"{law} {cmp.angles_deg[j]:g} deg")  # fmt: skip
-    ax.plot(0.0, 0.0, "ks", ms=6)
+    ax.plot(0.0, 0.0, "ks", ms=6, label="platform")
     ax.set_xlabel("Y = East [m]")
     ax.set_ylabel("X = North [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -124,12 +128,13 @@ def surfaces_figure(cmp: Comparison) -> Figure:
             for row, key in enumerate(("S1", "S_los")):
                 axs[row, i].plot(s["t"], s[key], lw=0.8, ls=_STYLES[j % len(_STYLES)],
                                  label=f"{cmp.angles_deg[j]:g} deg")  # fmt: skip
-        for row, name in enumerate(("S1", "S2")):
+        for row, (name, unit) in enumerate((("S1", "m/s"), ("S2", "rad/s"))):
             ax = axs[row, i]
             ax.set_yscale("symlog", linthresh=1e-3)
-            ax.axhspan(-1e-3, 1e-3, color="gray", alpha=0.2)
+            ax.axhspan(-1e-3, 1e-3, color="gray", alpha=0.2, label="|S| < eps = 0.001")
             ax.set_title(f"{name} ({law})")
+            ax.set_ylabel(f"{name} [{unit}]")
+            ax.set_xlabel("t [s]")
             ax.grid(alpha=0.3)
-        axs[1, i].set_xlabel("t [s]")
-    axs[0, 0].legend(fontsize=7)
+            ax.legend(fontsize=7, title="landing angle", title_fontsize=7)
     return fig

@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import matplotlib.pyplot as plt
 import pytest
+from figure_rules import problems
 
 from guidance import compare
 from guidance import compare_figures as cf
@@ -118,7 +119,14 @@ def test_figures_are_built(cmp: compare.Comparison) -> None:
                   for r in cmp.results[law])  # fmt: skip
     texts = [t.get_text() for t in cf.bar_charts(cmp)["convergence"].axes[1].texts]
     assert texts.count("never") == n_never
-    for fig in (cf.trajectories_figure(cmp), cf.surfaces_figure(cmp)):
+    for fig in (cf.trajectories_figure(cmp), cf.surfaces_figure(cmp), cf.radar_figure(cmp)):
         assert fig.axes
+        assert problems(fig) == []  # every trace named, every axis with its unit
+        plt.close(fig)
+    for fig in cf.bar_charts(cmp).values():
+        assert problems(fig) == []
+        for ax in fig.axes:  # bars, not lines: each axes names the three laws
+            texts = {t.get_text() for t in ax.get_legend().texts}
+            assert set(compare.COMPARED) <= texts
         plt.close(fig)
     plt.close("all")
