@@ -287,6 +287,7 @@ class Mission:
         self._rr_extra: dict[str, float] = {}
         self.terminal_hist: dict[str, list[float]] = {}
         self._last_timesync = -math.inf
+        self._lat_used: dict[str, tuple[float, float]] = {}  # (offset, one-way) flown on
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
         self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
@@ -374,10 +375,19 @@ class Mission:
                     else 0.0
                 )
                 continue
-            now_v = self.clock_ns() * 1e-9 + est.offset_s
+            offset, one_way = est.offset_s, est.one_way_s
+            if self.cfg.lockstep:
+                # one step of quantization: a request is answered within the step it
+                # arrives in, the answer comes with that step's or the next one's
+                # sample, so a clean link measures rtt 0 or dt (offset 0 or -dt/2);
+                # the world is never behind the newest sample we hold
+                q = self.cfg.dt
+                offset, one_way = max(0.0, offset), max(0.0, 0.5 * (est.rtt_s - q))
+            self._lat_used[link.name] = (offset, one_way)
+            now_v = self.clock_ns() * 1e-9 + offset
             ages[link.name] = max(0.0, now_v - link.kin.t_boot_ms * 1e-3)
-            ups.append(est.one_way_s)
-            offsets.append(est.offset_s)
+            ups.append(one_way)
+            offsets.append(offset)
         up = float(np.mean(ups)) if ups else 0.0
         if platform_age_s is not None:
             extra = 0.0
@@ -799,6 +809,9 @@ class Mission:
                 "rtt_s": est.rtt_s if est else None,
                 "clock_offset_s": est.offset_s if est else None,
                 "exchanges": est.n if est else 0,
+                # what the prediction used (lockstep: less one step of quantization)
+                "clock_offset_used_s": self._lat_used.get(link.name, (None, None))[0],
+                "one_way_used_s": self._lat_used.get(link.name, (None, None))[1],
                 "rejected": link.sync.rejected,
             }
         out["stats"] = _timing_stats(self.latency_hist)
