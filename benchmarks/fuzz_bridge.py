@@ -59,14 +59,13 @@ from benchmarks.fuzz_mavlink import (
 from bridge.frames import Geodetic
 from bridge.links import AutopilotLink
 from bridge.platform import (
-    CLOCK_SIM,
-    PLATFORM_FORMAT,
     FeedRules,
     PlatformFeed,
     PlatformState,
     decode,
     seq_after,
 )
+from mavwire.platform_record import CLOCK_SIM, PLATFORM_FORMAT
 
 VEHICLE = 1
 TELEMETRY_KINDS = ("random", "bitflip", "truncated", "absurd", "wrong_source", "oversized",
@@ -265,7 +264,7 @@ def make_link(signed: bool, connecting: bool = False) -> AutopilotLink:
         link.enable_signing(KEY, require=True)
     mav = M.MAVLink(None, srcSystem=VEHICLE, srcComponent=1)
     if signed:
-        from sim_autopilot.signing import LinkSigning, SigningPolicy
+        from mavwire.signing import LinkSigning, SigningPolicy
 
         vs = LinkSigning(KEY, SigningPolicy(require=True))
         vs.sign_outgoing(mav, 3)

@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from guidance import montecarlo as mc
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.controller import Guidance, Plan, decide
 from guidance.sim import SERIES, simulate_batch
+from studies import montecarlo as mc
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = {

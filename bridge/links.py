@@ -10,7 +10,7 @@ setpoint streaming) while they wait, so a vehicle is never left without setpoint
 Telemetry is stamped twice: the vehicle's `time_boot_ms` (the clock that matters for
 lockstep and for durations, WIRE.md) and the local monotonic arrival time.
 
-MAVLink 2 signing (`enable_signing`, `sim_autopilot.signing`): everything sent is signed;
+MAVLink 2 signing (`enable_signing`, `mavwire.signing`): everything sent is signed;
 every received frame is checked by `LinkSigning.check` before anything looks at it. With
 `require` a frame without a valid, fresh signature is dropped (counted in
 `signing.counters`, never used: the telemetry goes stale and the safety layer holds);
@@ -46,7 +46,9 @@ import contextlib
 from pymavlink import mavutil
 
 from bridge.frames import Geodetic, origin_from_home
-from sim_autopilot.signing import LinkSigning, SigningPolicy, Verdict, frame_info
+from mavwire import px4_params
+from mavwire.plausibility import implausible
+from mavwire.signing import LinkSigning, SigningPolicy, Verdict, frame_info
 
 mavutil.set_dialect("common")
 mavlink = mavutil.mavlink
@@ -79,9 +81,7 @@ MODE_NAMES = {
 }
 
 LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
-# telemetry beyond these cannot be a multicopter's local state: dropped and counted
-POS_MAX_M = 1.0e6
-VEL_MAX_MPS = 300.0
+# telemetry beyond mavwire.plausibility's bounds is dropped and counted
 PARAM_MAX = 2.0**31  # |value| of any PX4 parameter (INT32 range)
 MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
 
@@ -529,7 +529,7 @@ class AutopilotLink:
         if self.sysid is None:
             return Result.NO_SYSTEM
         if integer:
-            wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+            wire = px4_params.int_to_wire(int(value))
             ptype = mavlink.MAV_PARAM_TYPE_INT32
         else:
             wire, ptype = float(value), mavlink.MAV_PARAM_TYPE_REAL32
@@ -578,24 +578,6 @@ class AutopilotLink:
             wait_readable([self], min(left, 0.01))
 
 
-def implausible(msg: Any) -> str | None:
-    """Why the used fields of a telemetry message cannot be true (None when plausible)."""
-    mtype = msg.get_type()
-    if mtype == "LOCAL_POSITION_NED":
-        pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
-        if not all(math.isfinite(v) for v in (*pos, *vel)):
-            return "non-finite"
-        if max(map(abs, pos)) > POS_MAX_M or max(map(abs, vel)) > VEL_MAX_MPS:
-            return "out of range"
-    elif mtype == "HOME_POSITION":
-        xyz = (msg.x, msg.y, msg.z)
-        if not all(math.isfinite(v) and abs(v) <= POS_MAX_M for v in xyz):
-            return "non-finite or out of range"
-    elif mtype == "NAMED_VALUE_FLOAT" and not (math.isfinite(msg.value) and abs(msg.value) <= 1e6):
-        return "non-finite or out of range"
-    return None
-
-
 def wait_readable(links: list[AutopilotLink], timeout: float) -> bool:
     """Block until one of the links has data or `timeout` passes."""
     try:
@@ -626,13 +608,4 @@ def _param_name(raw: Any) -> str:
 
 def _param_decode(wire: float, ptype: int) -> float:
     """PX4 sends INT32 values byte-wise in the float field."""
-    if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32):
-        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
-    if ptype in (
-        mavlink.MAV_PARAM_TYPE_INT8,
-        mavlink.MAV_PARAM_TYPE_INT16,
-        mavlink.MAV_PARAM_TYPE_UINT8,
-        mavlink.MAV_PARAM_TYPE_UINT16,
-    ):
-        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
-    return float(wire)
+    return px4_params.decode(wire, ptype)

@@ -20,7 +20,7 @@ and the limits and allocation are shared (`guidance.controller.decide`), so only
 guidance law differs. `BaselineLaw` has the same methods as `guidance.laws.LawSet`.
 
 The default `BaselineGains` are the tuned values shipped in `scenarios/baseline-gains.toml`
-(the grid search of `guidance.compare.tune_baseline`, rerun by `tandem compare --tune`);
+(the grid search of `studies.compare.tune_baseline`, rerun by `tandem compare --tune`);
 a test keeps the two equal.
 """
 

@@ -37,7 +37,7 @@ Receive-path hooks (fuzzing, tests): ``emu.inject(i, datagram)`` hands one datag
 vehicle i's receive path now; ``emu.state_digest(i)`` is a comparable string of everything
 a frame could change on it; ``with emu.paused():`` keeps the world still around both.
 
-MAVLink 2 signing (`sim_autopilot.signing`, PX4's MAV_SIGN_CFG semantics):
+MAVLink 2 signing (`mavwire.signing`, PX4's MAV_SIGN_CFG semantics):
     key = load_key("tandem.key")            # 32 raw bytes or 64 hex chars, mode 0600
     EmulatorConfig(..., signing_key=key, require_signing=True)  # --signing-key/--require-signing
 With a key every vehicle signs all it sends. With require_signing a frame without a valid,
@@ -75,10 +75,10 @@ of the client's decisions only: the same seeded scenario gives bit-identical tel
 At start-up the world waits (up to the timeout) for the first setpoint of every vehicle.
 """
 
+from mavwire.signing import LinkSigning, SigningPolicy, load_key
 from sim_autopilot.config import EmulatorConfig, VehicleConfig
 from sim_autopilot.emulator import Emulator, VehicleTruth
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
-from sim_autopilot.signing import LinkSigning, SigningPolicy, load_key
 
 __all__ = [
     "DEFAULT_ORIGIN",

@@ -181,7 +181,7 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
         raise ValueError("--require-signing: needs --signing-key FILE")
     if path is None:
         return None
-    from sim_autopilot.signing import load_key
+    from mavwire.signing import load_key
 
     try:
         return load_key(path)

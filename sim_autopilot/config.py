@@ -90,7 +90,7 @@ class EmulatorConfig:
     origin: Origin = DEFAULT_ORIGIN
     host: str = "127.0.0.1"
     link_tolerance_m: float = 1e-3
-    # MAVLink 2 signing (sim_autopilot.signing): with a key every vehicle signs all it sends;
+    # MAVLink 2 signing (mavwire.signing): with a key every vehicle signs all it sends;
     # require_signing refuses frames without a valid signature except PX4's unsigned ids.
     signing_key: bytes | None = field(default=None, repr=False)
     require_signing: bool = False

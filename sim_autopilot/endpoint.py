@@ -4,9 +4,9 @@ Like PX4 SITL instance i, the endpoint binds one UDP port and sends every messag
 configured target (127.0.0.1:14540+i by default) and to the last address that sent it a
 valid frame. Each datagram is parsed on its own (pymavlink, robust parsing), so a
 truncated or corrupt frame never swallows the next one. Messages are handled with PX4's
-semantics (see WIRE.md); the vehicle state lives in the node (`Node` in emulator.py).
+semantics (see WIRE.md); the vehicle state lives in the node (`Node` in node.py).
 
-With signing (`sim_autopilot.signing`), everything sent is signed, and each received frame
+With signing (`mavwire.signing`), everything sent is signed, and each received frame
 is checked before anything else looks at it: a refused frame is dropped silently, as PX4's
 parser drops it (no COMMAND_ACK, no state change, no proof of life, not taken as the peer
 address), and counted in `signing.counters`.
@@ -21,14 +21,14 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from mavwire.signing import LinkSigning
 from sim_autopilot import commander as cm
 from sim_autopilot import geo
 from sim_autopilot.params import SPEC_BY_NAME, SPECS, decode_wire, encode_wire
 from sim_autopilot.setpoint import parse_setpoint
-from sim_autopilot.signing import LinkSigning
 
 if TYPE_CHECKING:
-    from sim_autopilot.emulator import Node
+    from sim_autopilot.node import Node
 
 MSG = mavlink
 # Streams: message id -> default rate [Hz] (PX4's API-port rates; LOCAL_POSITION_NED 50).

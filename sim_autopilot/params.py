@@ -11,6 +11,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from mavwire import px4_params
+
 REAL32 = 9  # MAV_PARAM_TYPE_REAL32
 INT32 = 6  # MAV_PARAM_TYPE_INT32
 
@@ -80,7 +82,7 @@ def _f32(x: float) -> float:
 def encode_wire(spec: ParamSpec, value: float) -> float:
     """The float carried in PARAM_VALUE for this value (byte-wise for INT32)."""
     if spec.ptype == INT32:
-        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        return px4_params.int_to_wire(int(value))
     return _f32(value)
 
 
@@ -90,7 +92,7 @@ def decode_wire(spec: ParamSpec, wire: float, ptype: int) -> float | None:
         return None
     if spec.ptype == INT32:
         if ptype == INT32:
-            return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+            return float(px4_params.wire_to_int(wire))
         # A client that sends the int as a plain float value (ArduPilot style).
         if math.isfinite(wire) and wire == int(wire):
             return float(int(wire))

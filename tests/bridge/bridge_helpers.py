@@ -10,15 +10,15 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from bridge.cli import build_parser
 from bridge.links import AutopilotLink
 from bridge.platform import PlatformFeed, SimClock, open_session
-from bridge.platform_sim import PlatformPublisher, Profile
-from bridge.procs import free_port
 from bridge.service import Mission, MissionConfig, Outcome
 from guidance.scenarios import Case, load_scenario
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.platform_sim import PlatformPublisher, Profile
 from sim_autopilot.scenario import config_from_case
+from tandem_cli.cli import build_parser
+from tandem_cli.procs import free_port
 
 STATIONARY = "scenarios/paper-stationary.toml"
 MANEUVERING = "scenarios/paper-maneuvering.toml"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from bridge_helpers import MANEUVERING, STATIONARY, cli_args
 
-from bridge.cmd_pil import pil
+from tandem_cli.cmd_pil import pil
 
 
 @pytest.mark.parametrize(("scenario", "case"), [(STATIONARY, "thetaL-90"), (MANEUVERING, "M1")])

@@ -9,7 +9,7 @@ import pytest
 from bridge_helpers import MANEUVERING, STATIONARY, cli_args
 from rerun.chunk import RrdReader
 
-from bridge.cmd_demo import fly_emulated
+from tandem_cli.cmd_demo import fly_emulated
 
 ENTITIES = {
     "/world/A",

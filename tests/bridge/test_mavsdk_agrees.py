@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from bridge.links import HOLD, OFFBOARD, AutopilotLink, Result, Setpoint
-from bridge.procs import free_port
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from tandem_cli.procs import free_port
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402

@@ -13,8 +13,6 @@ import pytest
 
 from bridge.frames import Geodetic
 from bridge.platform import (
-    CLOCK_SIM,
-    CLOCK_UNIX,
     REASONS,
     FeedRules,
     PlatformFeed,
@@ -23,6 +21,7 @@ from bridge.platform import (
 )
 from bridge.service import MissionConfig
 from guidance.scenarios import load_scenario
+from mavwire.platform_record import CLOCK_SIM, CLOCK_UNIX
 
 O = Geodetic(47.397742, 8.545594, 488.0)
 NOW_US = 5_000_000

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from bridge_helpers import STATIONARY, cli_args
 
-from bridge.cmd_demo import fly_emulated
+from tandem_cli.cmd_demo import fly_emulated
 
 
 def test_track_holds_the_formation_with_free_px4_vehicles(tmp_path):

@@ -13,7 +13,6 @@ from bridge_helpers import MANEUVERING, STATIONARY, case_of
 from bridge import setpoints as sp
 from bridge.frames import CommonFrame, Geodetic, origin_from_home, project, reproject
 from bridge.platform import (
-    PLATFORM_SIZE,
     PlatformFeed,
     PlatformMessageError,
     PlatformState,
@@ -21,11 +20,12 @@ from bridge.platform import (
     decode,
     open_session,
 )
-from bridge.platform_sim import PlatformModel, PlatformPublisher, Profile
-from bridge.procs import free_port
 from guidance.controller import Plan
 from guidance.reference import FormationReference, terminal_command
 from guidance.sim import simulate
+from mavwire.platform_record import PLATFORM_SIZE
+from sim_autopilot.platform_sim import PlatformModel, PlatformPublisher, Profile
+from tandem_cli.procs import free_port
 
 O = Geodetic(47.397742, 8.545594, 488.0)
 

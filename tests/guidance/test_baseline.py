@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from guidance import compare
 from guidance.baseline import GAIN_RANGES, BaselineGains, BaselineLaw
 from guidance.controller import Plan
 from guidance.engagement import from_los, relative_state, wrap
 from guidance.gains import Gains
 from guidance.laws import LawSet
-from guidance.montecarlo import failure_reasons
 from guidance.scenarios import ScenarioError, parse_scenario
 from guidance.sim import simulate_batch
+from studies import compare
+from studies.montecarlo import failure_reasons
 
 ROOT = Path(__file__).resolve().parents[2]
 H = 1e-5

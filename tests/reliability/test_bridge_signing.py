@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 from bridge_helpers import STATIONARY, case_of, cli_args
 
-from bridge.cmd_demo import fly_emulated
 from bridge.links import AutopilotLink
 from bridge.platform import PlatformFeed, open_session
-from bridge.procs import free_port
 from bridge.service import Mission, MissionConfig
+from mavwire.signing import write_key
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
-from sim_autopilot.signing import write_key
+from tandem_cli.cmd_demo import fly_emulated
+from tandem_cli.procs import free_port
 
 
 def _leaks(root: Path, key: bytes, text: str) -> list[str]:
@@ -127,7 +127,7 @@ def test_required_signed_telemetry_with_the_wrong_key(tmp_path) -> None:
 
 
 def test_signing_cli_errors(tmp_path, capsys) -> None:
-    from bridge.cli import main
+    from tandem_cli.cli import main
 
     loose = tmp_path / "loose.key"
     loose.write_text("ab" * 32)

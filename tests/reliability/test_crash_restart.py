@@ -15,10 +15,10 @@ from bridge_helpers import STATIONARY, case_of
 
 from bridge.links import AutopilotLink
 from bridge.platform import PlatformFeed, open_session
-from bridge.procs import ROOT, free_port, start_platform
 from bridge.service import Mission, MissionConfig
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from sim_autopilot.scenario import config_from_case
+from tandem_cli.procs import ROOT, free_port, start_platform
 
 OFFBOARD = (6, 0)
 FAILSAFE_MODE = {0: (3, 0), 3: (4, 5), 4: (4, 6), 5: (4, 3)}
@@ -39,7 +39,7 @@ def test_bridge_killed_in_flight_failsafe_files_and_no_takeover(tmp_path) -> Non
     emu = Emulator(config_from_case(case, base, altitude_m=10.0))
     out = tmp_path / "run"
     bridge = subprocess.Popen(
-        [sys.executable, "-m", "bridge.cli", "fly", "--lockstep", "--no-rrd", "--altitude", "5",
+        [sys.executable, "-m", "tandem_cli.cli", "fly", "--lockstep", "--no-rrd", "--altitude", "5",
          "--a", f"udpin:127.0.0.1:{pa}", "--b", f"udpin:127.0.0.1:{pb}",
          "--zenoh-listen", f"tcp/127.0.0.1:{zp}", "--out", str(out)],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

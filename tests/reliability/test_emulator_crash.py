@@ -17,8 +17,8 @@ from bridge_helpers import STATIONARY, case_of
 
 from bridge.links import AutopilotLink
 from bridge.platform import PlatformFeed, open_session
-from bridge.procs import Helper, free_port, start_emulator, start_platform
 from bridge.service import Mission, MissionConfig, Outcome
+from tandem_cli.procs import Helper, free_port, start_emulator, start_platform
 
 PARAMS = ("MPC_TILTMAX_AIR=70",)
 TIMEOUT_S = 0.3

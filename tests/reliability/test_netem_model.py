@@ -19,7 +19,7 @@ from netem_helpers import (
     setpoint_frame,
 )
 
-from bridge.netem import (
+from sim_autopilot.netem import (
     DOWN,
     UP,
     Blackout,

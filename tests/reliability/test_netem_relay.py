@@ -25,8 +25,8 @@ from netem_helpers import (
 )
 from pymavlink.dialects.v20 import common as mavlink
 
-from bridge import cmd_netem
-from bridge.netem import (
+from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.netem import (
     DOWN,
     UP,
     DirectionRules,
@@ -35,7 +35,7 @@ from bridge.netem import (
     Relay,
     balance,
 )
-from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from tandem_cli import cmd_netem
 
 MAV = encoder()
 LO = "127.0.0.1"

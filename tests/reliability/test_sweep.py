@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from bridge.sweep import MISSIONS, Cell, run_sweep, write_reports
+from tandem_cli.sweep import MISSIONS, Cell, run_sweep, write_reports
 
 SAFE_ENDS = {"landed, disarmed", "AUTO.LOITER (Hold)", "OFFBOARD on a zero-velocity setpoint"}
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from test_zenoh_security import certs, doc_block, free_tcp_port  # noqa: F401 (fixture)
 
-from bridge.cli import main
 from bridge.platform import PlatformFeed, open_session
 from bridge.zenoh_file import ZenohConfigError, load_config
+from tandem_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 QUIET = "scouting: { multicast: { enabled: false }, gossip: { enabled: false } }"
@@ -34,7 +34,7 @@ def test_the_docs_tls_configs_carry_the_platform_feed(tmp_path: Path, certs: Pat
     plat = write_block(tmp_path, "platform.json5", certs, port)
     bridge = write_block(tmp_path, "bridge.json5", certs, port)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bridge.cli", "platform", "--stationary", "--zenoh-config",
+        [sys.executable, "-m", "tandem_cli.cli", "platform", "--stationary", "--zenoh-config",
          str(plat), "--duration", "20"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},

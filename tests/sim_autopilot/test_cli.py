@@ -9,7 +9,7 @@ from pathlib import Path
 
 from sim_helpers import MavClient, free_ports
 
-from bridge.cli import build_parser
+from tandem_cli.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 

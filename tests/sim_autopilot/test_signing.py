@@ -18,8 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sim_helpers import MavClient
 
-from sim_autopilot import EmulatorConfig, VehicleConfig
-from sim_autopilot.signing import (
+from mavwire.signing import (
     TICKS_PER_S,
     KeyFileError,
     LinkSigning,
@@ -29,6 +28,7 @@ from sim_autopilot.signing import (
     now_ticks,
     write_key,
 )
+from sim_autopilot import EmulatorConfig, VehicleConfig
 
 M = mavlink
 ROOT = Path(__file__).resolve().parents[2]

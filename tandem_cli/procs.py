@@ -133,7 +133,7 @@ def start_platform(
     """`tandem platform` for a scenario case, connecting to the bridge's Zenoh port."""
     argv = [
         "-m",
-        "bridge.cli",
+        "tandem_cli.cli",
         "platform",
         "--scenario",
         scenario,

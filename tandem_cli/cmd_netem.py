@@ -1,4 +1,4 @@
-"""`tandem netem`: run fault-injecting MAVLink relays on loopback (see bridge/netem.py).
+"""`tandem netem`: run fault-injecting MAVLink relays on loopback (see sim_autopilot/netem.py).
 
     tandem netem --listen 127.0.0.1:14600 --upstream 127.0.0.1:14580 --loss 0.1 --jitter-ms 50
     tandem netem --listen 127.0.0.1:14600 --upstream 127.0.0.1:14580 \\
@@ -26,7 +26,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from bridge.netem import (
+from sim_autopilot.netem import (
     DIRECTIONS,
     IMPAIRMENT_FIELDS,
     Blackout,
@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
     add_relay_arguments(p)
-    w = p.add_argument_group("tolerance sweep (bridge/sweep.py; no --listen/--upstream)")
+    w = p.add_argument_group("tolerance sweep (tandem_cli/sweep.py; no --listen/--upstream)")
     w.add_argument("--sweep", action="store_true",
                    help="fly the stationary and M1 missions over the loss x jitter x "
                    "dup+reorder grid; writes sweep.md, sweep.png, sweep.json")  # fmt: skip
@@ -305,7 +305,7 @@ def _line(tag: str, obj: Any) -> None:
 def run_sweep_cli(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from bridge.sweep import grid, run_sweep, write_reports
+    from tandem_cli.sweep import grid, run_sweep, write_reports
 
     if args.listen or args.upstream:
         print("tandem netem: --sweep: runs its own relays; drop --listen/--upstream",

@@ -132,7 +132,7 @@ def load_case(scenario: str, name: str, law: str | None) -> Case:
 
 def signing_from_args(args: argparse.Namespace) -> tuple[bytes | None, bool]:
     """(key or None, require signed telemetry); ValueError names the option."""
-    from sim_autopilot.signing import load_key
+    from mavwire.signing import load_key
 
     path = getattr(args, "signing_key", None)
     require = bool(getattr(args, "require_signed_telemetry", False))

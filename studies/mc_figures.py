@@ -4,7 +4,7 @@
 `RunRecord.traj`), landing-angle error per run, final range per run and final link error
 per run; `histograms_figure` adds the distributions. Failed runs are drawn in red and the
 SPEC section 5 tolerances as dashed lines. Functions return Figures (no file I/O here).
-Plots use the paper's drawing convention of `guidance.figures`: Y = East across, X = North up.
+Plots use the paper's drawing convention of `studies.figures`: Y = East across, X = North up.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from guidance.montecarlo import MonteCarloResult, failure_reasons
+from studies.montecarlo import MonteCarloResult, failure_reasons
 
 
 def _x_axis(result: MonteCarloResult) -> tuple[np.ndarray, str]:

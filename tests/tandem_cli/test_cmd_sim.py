@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge.cli import main
+from tandem_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

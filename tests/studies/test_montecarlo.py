@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from guidance import montecarlo as mc
 from guidance.scenarios import parse_scenario
 from guidance.sim import simulate, simulate_batch
+from studies import montecarlo as mc
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE1 = ROOT / "scenarios" / "montecarlo-case1.toml"

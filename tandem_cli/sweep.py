@@ -47,8 +47,8 @@ from pathlib import Path
 from typing import Any
 
 from bridge.links import HOLD, AutopilotLink
-from bridge.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
-from bridge.procs import free_port
+from sim_autopilot.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
+from tandem_cli.procs import free_port
 
 LOSSES = (0.0, 0.05, 0.10, 0.20, 0.30)
 JITTERS_MS = (0.0, 20.0, 50.0, 100.0)
@@ -115,10 +115,10 @@ def vehicle_end(emu: Any, i: int) -> tuple[bool, str]:
 def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> dict[str, Any]:
     """One mission through two relays on the sim clock; the result row."""
     from bridge.platform import PlatformFeed, SimClock, open_session
-    from bridge.platform_sim import PlatformPublisher, Profile
     from bridge.service import Mission, MissionConfig
     from guidance.scenarios import load_scenario
     from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+    from sim_autopilot.platform_sim import PlatformPublisher, Profile
     from sim_autopilot.scenario import config_from_case
 
     case = load_scenario(scenario).case(case_name)

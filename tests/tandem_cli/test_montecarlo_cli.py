@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bridge.cli import main
+from tandem_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -47,7 +47,7 @@ def write_results(out: Path, results: list[SimResult], figures: bool = True) -> 
     write_json(out / "summary.json", {"cases": [r.summary for r in results]})
     if not figures:
         return
-    from guidance.figures import PANELS, panel_figure, sheet_figure
+    from studies.figures import PANELS, panel_figure, sheet_figure
 
     for res in results:
         _save(sheet_figure([res], f"{res.case.scenario} / {res.case.name} ({res.case.law})"),

@@ -10,12 +10,12 @@ from dataclasses import replace
 import matplotlib.pyplot as plt
 import pytest
 
-from guidance import compare
-from guidance import compare_figures as cf
 from guidance.baseline import BaselineGains
-from guidance.metrics import EIGHT
 from guidance.scenarios import Scenario
 from guidance.sim import simulate_batch
+from studies import compare
+from studies import compare_figures as cf
+from studies.metrics import EIGHT
 
 
 @pytest.fixture(scope="module")

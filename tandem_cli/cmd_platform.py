@@ -1,7 +1,7 @@
 """`tandem platform`: publish a simulated landing platform on Zenoh at 50 Hz.
 
 Stationary, one of the paper's maneuvers M1-M5, any scenario case, or a TOML profile
-(`bridge.platform_sim`). By default it connects to the bridge's endpoint
+(`sim_autopilot.platform_sim`). By default it connects to the bridge's endpoint
 tcp/127.0.0.1:7447 (peer mode, scouting off); --listen makes it the listening side.
 --clock follows a lockstep mission's clock instead of the wall clock. Prints `READY` once
 the session is open; runs until SIGINT/SIGTERM or --duration. `--zenoh-config FILE`
@@ -20,9 +20,15 @@ from typing import Any
 
 from bridge.frames import Geodetic
 from bridge.platform import CLOCK_KEY, DEFAULT_KEY, open_session
-from bridge.platform_sim import DEFAULT_ORIGIN, FAULTS, PlatformPublisher, Profile, load_profile
 from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import ScenarioError, load_scenario
+from sim_autopilot.platform_sim import (
+    DEFAULT_ORIGIN,
+    FAULTS,
+    PlatformPublisher,
+    Profile,
+    load_profile,
+)
 
 MANEUVERING = "scenarios/paper-maneuvering.toml"
 STATIONARY = "scenarios/paper-stationary.toml"
@@ -59,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the paper's maneuvering platform with this maneuver",
     )
     src.add_argument("--stationary", action="store_true", help="the paper's stationary platform")
-    src.add_argument("--profile", help="TOML profile (see bridge/platform_sim.py)")
+    src.add_argument("--profile", help="TOML profile (see sim_autopilot/platform_sim.py)")
     src.add_argument("--scenario", help="scenario TOML (with --case)")
     p.add_argument("--case", help="case of --scenario")
     p.add_argument("--origin", type=_origin, default=DEFAULT_ORIGIN, help="LAT,LON,ALT")

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from guidance import metrics as mt
 from guidance.sim import simulate
+from studies import metrics as mt
 
 DT = 0.01
 

@@ -11,14 +11,14 @@ import importlib
 import sys
 
 COMMAND_MODULES: tuple[str, ...] = (
-    "bridge.cmd_sim",
+    "tandem_cli.cmd_sim",
     "sim_autopilot.cli",
-    "bridge.cmd_montecarlo",
-    "bridge.cmd_fly",
-    "bridge.cmd_platform",
-    "bridge.cmd_demo",
-    "bridge.cmd_pil",
-    "bridge.cmd_netem",
+    "tandem_cli.cmd_montecarlo",
+    "tandem_cli.cmd_fly",
+    "tandem_cli.cmd_platform",
+    "tandem_cli.cmd_demo",
+    "tandem_cli.cmd_pil",
+    "tandem_cli.cmd_netem",
 )
 
 

@@ -37,16 +37,16 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from bridge.frames import Geodetic
-from bridge.platform import (
+from guidance.platform import Maneuver, acceleration, rk4_step
+from guidance.scenarios import Case
+from mavwire.geodetic import Geodetic
+from mavwire.platform_record import (
     CLOCK_SIM,
     CLOCK_UNIX,
     PlatformMessageError,
     PlatformState,
     decode_clock,
 )
-from guidance.platform import Maneuver, acceleration, rk4_step
-from guidance.scenarios import Case
 
 DEFAULT_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # PX4 SITL's default home
 STEP_S = 0.01

@@ -9,7 +9,7 @@ import pytest
 from guidance.scenarios import Scenario, load_scenario
 from guidance.sim import SimResult, simulate_batch
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")

@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from bridge.cmd_demo import fly_emulated
-from bridge.cmd_fly import add_mission_arguments, load_case, report
 from bridge.outputs import OutputExistsError, run_dir, write_json
 from guidance.flight_summary import flight_discrepancy
+from tandem_cli.cmd_demo import fly_emulated
+from tandem_cli.cmd_fly import add_mission_arguments, load_case, report
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -20,7 +20,10 @@ import sys
 import time
 from pathlib import Path
 
-from bridge.cmd_fly import (
+from bridge.links import AutopilotLink
+from bridge.outputs import OutputExistsError, run_dir
+from bridge.service import Outcome
+from tandem_cli.cmd_fly import (
     add_mission_arguments,
     fly,
     load_case,
@@ -28,10 +31,7 @@ from bridge.cmd_fly import (
     report,
     signing_from_args,
 )
-from bridge.links import AutopilotLink
-from bridge.outputs import OutputExistsError, run_dir
-from bridge.procs import free_port, start_emulator, start_platform
-from bridge.service import Outcome
+from tandem_cli.procs import free_port, start_emulator, start_platform
 
 STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
 MOVING = ("scenarios/paper-maneuvering.toml", "M1")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bridge.cli import main
+from tandem_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 STATIONARY = str(ROOT / "scenarios" / "paper-stationary.toml")

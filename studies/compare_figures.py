@@ -21,8 +21,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from guidance.compare import COMPARED, Comparison, means, value
-from guidance.metrics import EIGHT
+from studies.compare import COMPARED, Comparison, means, value
+from studies.metrics import EIGHT
 
 COLORS = {"paper": "tab:blue", "baseline": "tab:orange", "smooth": "tab:green"}
 PAIRS = {

@@ -29,7 +29,7 @@ DEFAULT_STATIONARY = ROOT / "scenarios" / "paper-stationary.toml"
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("montecarlo", help="run a Monte Carlo study (scenarios/montecarlo-*.toml)")
-    p.add_argument("spec", help="Monte Carlo spec TOML (schema: guidance/montecarlo.py)")
+    p.add_argument("spec", help="Monte Carlo spec TOML (schema: studies/montecarlo.py)")
     p.add_argument("--runs", type=int, help="number of runs (default: the spec's)")
     p.add_argument("--seed", type=int, help="base seed (default: the spec's)")
     p.add_argument("--law", choices=LAWS, help="override the spec's law")
@@ -86,7 +86,7 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from guidance.montecarlo import (
+    from studies.montecarlo import (
         MonteCarloError,
         load_montecarlo_spec,
         run_document,
@@ -133,7 +133,7 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
             **{f"run_{r.index:05d}": r.traj for r in kept},
         )
     if not args.no_figures:
-        from guidance.mc_figures import histograms_figure, panels_figure
+        from studies.mc_figures import histograms_figure, panels_figure
 
         _save(panels_figure(result), out / "panels.png")
         _save(histograms_figure(result), out / "histograms.png")
@@ -171,8 +171,8 @@ def _print_mc(s: dict[str, Any]) -> None:
 
 
 def run_compare_cmd(args: argparse.Namespace) -> int:
-    from guidance import compare
     from guidance.scenarios import ScenarioError, load_scenario
+    from studies import compare
 
     try:
         scenario = load_scenario(args.scenario)
@@ -204,7 +204,7 @@ def run_compare_cmd(args: argparse.Namespace) -> int:
     (out / "metrics.md").write_text(md, encoding="utf-8")
     write_json(out / "summary.json", compare.summary(result))
     if not args.no_figures:
-        from guidance import compare_figures as cf
+        from studies import compare_figures as cf
 
         for name, fig in cf.bar_charts(result).items():
             _save(fig, out / f"bars_{name}.png")

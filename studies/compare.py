@@ -2,7 +2,7 @@
 
 The paper's law against the baseline (`guidance.baseline`, SPEC section 6) and our
 `smooth` variant, on the stationary scenario's four landing angles: the eight metrics
-(`guidance.metrics.EIGHT`) per angle and law, and a plain statement of every metric and
+(`studies.metrics.EIGHT`) per angle and law, and a plain statement of every metric and
 angle where the paper's law does not beat the baseline. Lower is better on every metric;
 a convergence time of "never" (None) is worse than any time, and two "never"s tie.
 
@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 
 from guidance.baseline import GAIN_RANGES, BaselineGains
-from guidance.metrics import EIGHT
-from guidance.montecarlo import draw, failure_reasons
 from guidance.scenarios import Case, Scenario
 from guidance.sim import SimResult, simulate_batch
+from studies.metrics import EIGHT
+from studies.montecarlo import draw, failure_reasons
 
 COMPARED = ("paper", "baseline", "smooth")
 TOLERANCES = {"landing_angle_error_deg": 1.0, "los_error_deg": 0.5, "link_error_deg": 1.0}
@@ -201,7 +201,7 @@ def gains_toml(t: TuneResult) -> str:
     b = t.best
     lines = [
         "# Baseline gains for the comparative study (SPEC section 6), written by",
-        "# `tandem compare --tune` (guidance.compare.tune_baseline, see its docstring):",
+        "# `tandem compare --tune` (studies.compare.tune_baseline, see its docstring):",
         "# a three-stage coordinate grid search (range (c1, k1, q1) -> LOS (c2, k2, q2) ->",
         "# range again) minimising the mean landing time over the four landing angles,",
         f"# subject to every run succeeding on them and on {TUNING_RUNS} random initial",
