@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from bridge.cli import build_parser
-from bridge.cmd_platform import build_profile
 from sim_autopilot.__main__ import build_parser as emulator_parser
 from sim_autopilot.cli import build_config
+from tandem_cli.cli import build_parser
+from tandem_cli.cmd_platform import build_profile
 
 ROOT = Path(__file__).resolve().parents[2]
 PX4_MANEUVERING = str(ROOT / "scenarios" / "px4-maneuvering.toml")
