@@ -1,7 +1,13 @@
-"""The guidance service: one mission as an explicit state machine, safety always on.
+"""The guidance service: one mission, sequenced by a small state machine, safety always on.
 
     CONNECT -> PREFLIGHT -> ARM -> TAKEOFF -> GUIDANCE -> TERMINAL -> LAND -> DONE
                                    (any flying state) --safety--> HOLD -> ABORTED
+
+This module does the I/O and the sequencing only; the parts are pure and tested apart:
+the states and transitions (`bridge.states`, every transition with its named condition),
+the guidance cycle from measured states to setpoints (`bridge.cycle`), the safety
+triggers (`bridge.safety`), the terminal phase: gate, descent, touchdown
+(`bridge.terminal`), the configuration (`bridge.mission_config`).
 
 CONNECT: a heartbeat from both (PX4 autopilot, component 1), their origins
 (GPS_GLOBAL_ORIGIN, else HOME_POSITION), telemetry rates. PREFLIGHT: both report
@@ -10,8 +16,7 @@ position, |A-B| within tolerance of L, the platform fresh and finite, the vehicl
 loss behaviour (COM_OF_LOSS_T, COM_OBL_RC_ACT) stated (or set to Hold). ARM: position
 setpoints stream, both switch to OFFBOARD, both arm. TAKEOFF: one shared climb profile
 so both reach the mission altitude together. GUIDANCE: each cycle the paper's guidance
-on the measured states (`guidance.controller.Guidance`), setpoints per mode
-(`bridge.setpoints`). TERMINAL: once delivered (range, relative speed, LOS error inside
+on the measured states. TERMINAL: once delivered (range, relative speed, LOS error inside
 tolerance), track the platform horizontally and descend onto it. LAND: disarm on the
 ground (or HOLD above the platform when asked). Every transition is logged.
 
@@ -25,6 +30,10 @@ Clocks: in lockstep the vehicles' `time_boot_ms` is the mission clock (one emula
 world), the cycle is paced by their telemetry and the platform publisher is paced by the
 clock the service publishes (`bridge.platform.SimClock`); in real time the monotonic
 clock paces a fixed-rate loop and ages are arrival ages.
+
+Over 500 lines because the I/O of one mission is one sequence (connect, preflight, arm,
+take off, fly, hold, finish) that reads best in one place; each step's computation lives
+in the pure modules above.
 """
 
 from __future__ import annotations
@@ -41,21 +50,27 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from bridge import safety
 from bridge import setpoints as sp
-from bridge.frames import CommonFrame, ned_to_paper
+from bridge import states as st
+from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
+from bridge.frames import CommonFrame
 from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
-from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
+from bridge.mission_config import MissionConfig
+from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
+from bridge.safety import EndHold, SafetyStop
+from bridge.terminal import (
+    delivery_text,
+    judge_delivery,
+    judge_touchdown,
+    press_target,
+    terminal_step,
+)
 from guidance.controller import Guidance
-from guidance.engagement import relative_state, wrap
-from guidance.reference import FormationReference, terminal_command
-from guidance.scenarios import Case
 
-G = 9.80665
-ANGLE_TOL_DEG = 1.0  # SPEC 5: landing-angle and link errors under 1 deg
-TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
-TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
-FLYING = ("ARM", "TAKEOFF", "GUIDANCE", "TERMINAL")
+__all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
+
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
     1: "Altitude mode (without manual input PX4 descends)",
@@ -66,97 +81,6 @@ OBL_ACTIONS = {
     6: "Terminate (motors off)",
     7: "Disarm",
 }
-
-
-class SafetyStop(Exception):  # noqa: N818 - a stop, not an error
-    """A safety trigger; the message is the reason."""
-
-
-@dataclass(frozen=True)
-class MissionConfig:
-    """How a mission is flown (the scenario's Case says what is flown)."""
-
-    case: Case
-    setpoint_mode: str = "track"
-    rate_hz: float = 100.0
-    altitude_m: float = 10.0  # mission height above the common origin
-    climb_mps: float = 1.5
-    descent_mps: float = 1.0
-    end: str = "land"  # "land" | "hold"
-    lockstep: bool = False
-    engage_airborne: bool = False  # PIL: vehicles start airborne in OFFBOARD, engage at once
-    telemetry_timeout_s: float = 0.3
-    platform_timeout_s: float = 0.3
-    platform_period_s: float = 0.02
-    # feed rules (bridge.platform.FeedRules): implausible platform messages are dropped
-    platform_max_speed_mps: float = 40.0
-    platform_max_accel_mps2: float = 20.0
-    platform_future_tolerance_s: float = 0.2
-    link_tolerance_m: float = 0.5
-    geofence_m: float = 1000.0
-    ceiling_m: float = 120.0
-    r_terminal_m: float | None = None  # default: the scenario's landing radius
-    los_terminal_deg: float = 0.5
-    connect_timeout_s: float = 10.0
-    reanchor_m: float = 3.0
-    # track mode: the guidance closes its loop on the formation reference ("reference":
-    # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
-    track_feedback: str = "reference"
-    set_failsafe_hold: bool = False
-    check_params: bool = True
-    t_max_s: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.setpoint_mode not in sp.MODES:
-            raise ValueError(
-                f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})"
-            )
-        if self.track_feedback not in ("reference", "measured"):
-            raise ValueError(
-                f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
-            )
-        if self.end not in ("land", "hold"):
-            raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
-        for name in (
-            "rate_hz",
-            "altitude_m",
-            "climb_mps",
-            "descent_mps",
-            "telemetry_timeout_s",
-            "platform_timeout_s",
-            "platform_max_speed_mps",
-            "platform_max_accel_mps2",
-            "link_tolerance_m",
-            "geofence_m",
-            "ceiling_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
-        v = self.platform_future_tolerance_s
-        if not (math.isfinite(v) and v >= 0.0):
-            raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
-        r = self.r_terminal_m
-        if r is not None and not (math.isfinite(r) and r > 0.0):
-            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
-        if self.altitude_m >= self.ceiling_m:
-            raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.rate_hz
-
-    @property
-    def feed_rules(self) -> FeedRules:
-        return FeedRules(
-            self.platform_max_speed_mps,
-            self.platform_max_accel_mps2,
-            self.platform_future_tolerance_s,
-        )
-
-    @property
-    def r_terminal(self) -> float:
-        return self.case.sim.r_land if self.r_terminal_m is None else self.r_terminal_m
 
 
 @dataclass
@@ -206,8 +130,8 @@ class Mission:
         self.links = (link_a, link_b)
         self.feed, self.out, self.rec, self.clock_pub = feed, out, recorder, clock_pub
         self._print = log
-        self.state = "CONNECT"
-        self.guidance = Guidance(self.case, cfg.dt)
+        self.machine = st.StateMachine(self._event)
+        self.cycle = GuidanceCycle(cfg)
         self.frame: CommonFrame | None = None
         self.stop = _Stop()
         self.events: list[dict[str, Any]] = []
@@ -218,11 +142,10 @@ class Mission:
         self.last_cycle_ms = -1
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
-        self.reference: FormationReference | None = None
         self.down_ref = 0.0
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
-        self.terminal_info: dict[str, Any] = {}
+        self.terminal_info: dict[str, Any] = self.cycle.info
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
         self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
@@ -237,6 +160,14 @@ class Mission:
         feed.rules = cfg.feed_rules
         if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
             feed.sim_now_us = self.platform_now_us
+
+    @property
+    def state(self) -> str:
+        return self.machine.state
+
+    @property
+    def guidance(self) -> Guidance:
+        return self.cycle.guidance
 
     # ------------------------------------------------------------------ logging
 
@@ -259,9 +190,13 @@ class Mission:
         if self.rec is not None:
             self.rec.event(te, f"{self.state}: {text}", level)
 
-    def _goto(self, state: str, why: str) -> None:
-        old, self.state = self.state, state
-        self._event(f"{old} -> {state}: {why}")
+    def _goto(self, state: str, condition: str, why: str) -> None:
+        self.machine.goto(state, condition, why)
+
+    def _notes(self) -> None:
+        """Log what the pure cycle noted (re-anchors)."""
+        for text, level in self.cycle.drain():
+            self._event(text, level)
 
     # ------------------------------------------------------------------ clocks
 
@@ -327,7 +262,7 @@ class Mission:
             self._fly()
             delivered = bool(self.gate.get("delivered"))
             reason = "mission complete"
-        except _EndHold as exc:
+        except EndHold as exc:
             reason = str(exc)
             delivered = bool(self.gate.get("delivered"))
             self._hold(reason, fault=False)
@@ -377,9 +312,10 @@ class Mission:
                 f"{link.name}: origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m "
                 f"({link.origin_source})"
             )
-        assert self.a.origin is not None
+        assert self.a.origin is not None and self.b.origin is not None
         self.frame = CommonFrame(self.a.origin)
-        self._goto("PREFLIGHT", "both autopilots connected")
+        self.cycle.bind(self.frame, self.a.origin, self.b.origin)
+        self._goto(st.PREFLIGHT, "connected", "both autopilots connected")
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
@@ -404,18 +340,16 @@ class Mission:
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.frame is not None
-        st = self.feed.latest
-        if st is None:
+        latest = self.feed.latest
+        if latest is None:
             raise SafetyStop("platform: no state received" + self.feed.drop_note())
-        if not finite_state(st):
-            raise SafetyStop(f"platform: non-finite state (seq {st.seq})")
+        if not finite_state(latest):
+            raise SafetyStop(f"platform: non-finite state (seq {latest.seq})")
         fix = self.feed.fix(self.frame, self.platform_now_us())
         assert fix is not None
-        if fix.age_s > self.cfg.platform_timeout_s:
-            raise SafetyStop(
-                f"platform: state {fix.age_s:.3f} s old (timeout {self.cfg.platform_timeout_s} s)"
-                + self.feed.drop_note()
-            )
+        stale = safety.stale_platform(fix.age_s, self.cfg.platform_timeout_s)
+        if stale is not None:
+            raise SafetyStop(stale + self.feed.drop_note())
         return fix.pos, fix.vel, fix.acc
 
     def _preflight(self) -> None:
@@ -445,11 +379,7 @@ class Mission:
             self.feed.wait_for(self._platform_min_stamp(), 1.0)
         p_a, _, p_b, _ = self._positions()
         length = float(np.hypot(*(p_a[:2] - p_b[:2])))
-        if abs(length - case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"preflight: |A-B| = {length:.3f} m, L = {case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(safety.stretched_link(length, case.link.L, cfg.link_tolerance_m, "preflight"))
         p_p, _, _ = self._platform()
         self.deck_down = float(p_p[2])
         self._event(
@@ -458,7 +388,7 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
-        self._goto("ARM", "preflight passed")
+        self._goto(st.ARM, "preflight_passed", "preflight passed")
 
     def _check_limits(self) -> None:
         lim = self.case.limits
@@ -483,22 +413,7 @@ class Mission:
                 vals["MPC_TILTMAX_AIR"],
             )
             assert v_max is not None and a_hor is not None and tilt is not None
-            a_tilt = G * math.tan(math.radians(tilt))
-            if lim.v_max > v_max + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission speed limit {lim.v_max} m/s exceeds {link.name}'s "
-                    f"MPC_XY_VEL_MAX = {v_max:g} m/s"
-                )
-            if lim.a_max > a_hor + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds "
-                    f"{link.name}'s MPC_ACC_HOR_MAX = {a_hor:g} m/s^2"
-                )
-            if lim.a_max > a_tilt + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds what "
-                    f"{link.name}'s MPC_TILTMAX_AIR = {tilt:g} deg allows ({a_tilt:.2f} m/s^2)"
-                )
+            _raise(safety.vehicle_limits(link.name, lim.v_max, lim.a_max, v_max, a_hor, tilt))
             if self.cfg.set_failsafe_hold:
                 res = link.set_param("COM_OBL_RC_ACT", 5, integer=True, tick=self._stream)
                 if res is not Result.SUCCESS:
@@ -546,7 +461,7 @@ class Mission:
             res = link.arm(tick=self._stream)
             if res is not Result.SUCCESS:
                 raise SafetyStop(f"{link.name}: arming refused ({res.value})" + _why(link))
-        self._goto("TAKEOFF", "both armed")
+        self._goto(st.TAKEOFF, "armed", "both armed")
 
     def _engage_airborne(self) -> None:
         """PIL: the vehicles start airborne in the scenario's state; engage now."""
@@ -555,8 +470,7 @@ class Mission:
         for link in self.links:
             if link.mode != OFFBOARD or not link.armed:
                 raise SafetyStop(f"{link.name}: not airborne in OFFBOARD ({mode_name(link.mode)})")
-        self.state = "TAKEOFF"
-        self._goto("GUIDANCE", "airborne start")
+        self._goto(st.GUIDANCE, "airborne_start", "airborne start")
         self.t_engage_s = self.now_s()
 
     # ------------------------------------------------------------------ the loop
@@ -595,10 +509,10 @@ class Mission:
         self.standing = None
         next_t = time.monotonic()
         p_a, _, _, _ = self._positions()
-        if self.state == "TAKEOFF":
+        if self.state == st.TAKEOFF:
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
-        while self.state not in ("DONE",):
+        while self.state != st.DONE:
             next_t += cfg.dt
             jitter = self._wait_cycle(next_t)
             if not cfg.lockstep and jitter > 0.5:
@@ -619,49 +533,41 @@ class Mission:
             self._check_links()
             pa, va, pb, vb = self._positions()
             pp, vp, ap = self._platform()
+            m = Measured(pa, va, pb, vb, pp, vp, ap)
             self._check_geometry(pa, pb)
-            if self.state == "TAKEOFF":
+            if self.state == st.TAKEOFF:
                 self._takeoff_cycle(pa, pb, target_down)
-            elif self.state in ("GUIDANCE", "TERMINAL"):
+            elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
-                self._guidance_cycle(pa, va, pb, vb, pp, vp, ap, target_down)
+                self._guided_cycle(m, target_down)
                 self.timing["compute_s"].append(time.perf_counter() - t0)
                 rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
                 self.timing["latency_s"].append(time.monotonic() - rx)
                 self.timing["jitter_s"].append(jitter)
-                if self.t_engage_s is not None and self.now_s() - self.t_engage_s > t_max:
-                    raise SafetyStop(f"time-out: not delivered within {t_max:g} s")
-            elif self.state == "LAND":
+                if self.t_engage_s is not None:
+                    _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
+            elif self.state == st.LAND:
                 self._land_cycle(pa, pb, pp, vp)
 
     def _check_links(self) -> None:
+        timeout = self.cfg.telemetry_timeout_s
         for link in self.links:
-            age = self.telemetry_age(link)
-            if age > self.cfg.telemetry_timeout_s:
-                raise SafetyStop(
-                    f"{link.name}: telemetry {age:.3f} s old "
-                    f"(timeout {self.cfg.telemetry_timeout_s} s)" + _why(link)
-                )
+            stale = safety.stale_telemetry(link.name, self.telemetry_age(link), timeout)
+            if stale is not None:
+                raise SafetyStop(stale + _why(link))
             assert link.kin is not None
-            if not (np.all(np.isfinite(link.kin.pos)) and np.all(np.isfinite(link.kin.vel))):
-                raise SafetyStop(f"{link.name}: non-finite telemetry")
-            if self.state in ("TAKEOFF", "GUIDANCE", "TERMINAL") and link.mode != OFFBOARD:
-                raise SafetyStop(f"{link.name}: left OFFBOARD (now {mode_name(link.mode)})")
+            _raise(safety.non_finite_telemetry(link.name, link.kin.pos, link.kin.vel))
+            if self.state in st.OFFBOARD_REQUIRED:
+                _raise(safety.left_offboard(link.name, link.mode == OFFBOARD, mode_name(link.mode)))
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
         length = float(np.hypot(*(pa[:2] - pb[:2])))
-        if abs(length - self.case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"link stretched: |A-B| = {length:.3f} m, L = {self.case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(
+            safety.stretched_link(length, self.case.link.L, cfg.link_tolerance_m, "link stretched")
+        )
         for name, p in (("A", pa), ("B", pb)):
-            if float(np.hypot(p[0], p[1])) > cfg.geofence_m or -p[2] > cfg.ceiling_m:
-                raise SafetyStop(
-                    f"geofence: {name} at N {p[0]:.1f} E {p[1]:.1f} alt {-p[2]:.1f} m "
-                    f"(radius {cfg.geofence_m} m, ceiling {cfg.ceiling_m} m)"
-                )
+            _raise(safety.geofence(name, p, cfg.geofence_m, cfg.ceiling_m))
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
@@ -686,232 +592,56 @@ class Mission:
             for link in self.links
         )
         if self.down_ref <= target_down and ok and still:
-            self._goto("GUIDANCE", f"both at {-target_down:.1f} m")
+            self._goto(st.GUIDANCE, "at_altitude", f"both at {-target_down:.1f} m")
             self.t_engage_s = self.now_s()
 
-    def _guidance_cycle(
-        self,
-        pa: np.ndarray,
-        va: np.ndarray,
-        pb: np.ndarray,
-        vb: np.ndarray,
-        pp: np.ndarray,
-        vp: np.ndarray,
-        ap: np.ndarray,
-        target_down: float,
-    ) -> None:
-        assert self.frame is not None and self.t_engage_s is not None
-        cfg, case = self.cfg, self.case
-        xa, xva, xb, xvb = ned_to_paper(pa), ned_to_paper(va), ned_to_paper(pb), ned_to_paper(vb)
-        xp, xvp = ned_to_paper(pp), ned_to_paper(vp)
-        p_u = (1.0 - case.link.sigma) * xa + case.link.sigma * xb
-        v_u = (1.0 - case.link.sigma) * xva + case.link.sigma * xvb
+    def _guided_cycle(self, m: Measured, target_down: float) -> None:
+        """GUIDANCE and TERMINAL: the pure cycle's setpoints sent, its records kept."""
+        assert self.t_engage_s is not None
+        cfg, case, cycle = self.cfg, self.case, self.cycle
         t = self.now_s() - self.t_engage_s
-        meas = (xa, xva, xb, xvb, p_u, v_u)
-        if cfg.setpoint_mode == "track" and cfg.track_feedback == "reference":
-            ref = self._reference(xa, xva, xb, xvb)
-            ra, rb = ref.uavs(np.zeros(2), 0.0)
-            xa, xva, xb, xvb = ra.pos, ra.vel, rb.pos, rb.vel
-            p_u, v_u = ref.p_u.copy(), ref.v_u.copy()
-        if self.state == "GUIDANCE":
-            r, theta, _r_dot, _theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-            rho = float(wrap(theta - case.theta_d))
-            v_rel = float(np.hypot(*(xvp - v_u)))
-            if r < cfg.r_terminal:
-                self._deliver(t, meas, xp, xvp, {"r": r, "rho": rho, "v_rel": v_rel, "v_u": v_u})
-            else:
-                cmd = self.guidance.step(xa, xva, xb, xvb, xp, xvp)
-                d = cmd.decision
-                a_u = np.array([float(d.a_ux), float(d.a_uy)])
-                alpha = float(d.alpha)
-                self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
-                self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
-                self._record_rerun(
-                    t,
-                    pa,
-                    pb,
-                    pp,
-                    p_u,
-                    d.S1,
-                    d.S_los,
-                    d.S_xi,
-                    r,
-                    theta,
-                    d.rho,
-                    d.e_xi,
-                    a_u,
-                    cmd.a_a,
-                    cmd.a_b,
-                )
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        self._notes()
+        if self.state == st.GUIDANCE:
+            eng = engagement(g, case.theta_d)
+            if eng.r >= cfg.r_terminal:
+                out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
+                self._notes()
+                for k, v in out.row.items():
+                    self.series.setdefault(k, []).append(v)
+                self._send_pair(*out.setpoints)
+                self._draw(t, out.drawn)
                 return
-        # TERMINAL: track the platform, descend onto it
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        e = np.array([math.cos(xi), math.sin(xi)])
-        length = float(np.hypot(*(xa - xb)))
-        dv = xva - xvb
-        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
-        tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
-        deck = float(pp[2])
-        self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt)
-        v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
-        self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
-        r = float(np.hypot(*(xp - p_u)))
-        theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
-        self._record_rerun(
-            t,
-            pa,
-            pb,
-            pp,
-            p_u,
-            math.nan,
-            math.nan,
-            tc.S_xi,
-            r,
-            theta,
-            math.nan,
-            tc.e_xi,
-            tc.a_u,
-            tc.a_a,
-            tc.a_b,
-        )
-        self.terminal_info["max_range_m"] = max(self.terminal_info.get("max_range_m", 0.0), r)
-        height = min(deck - float(pa[2]), deck - float(pb[2]))
+            # the terminal gate: judged once, then this same cycle flies the terminal phase
+            self.gate = judge_delivery(case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference)
+            self._goto(st.TERMINAL, "delivered", delivery_text(self.gate))
+            if cfg.end == "hold":
+                raise EndHold("delivered; holding as asked")
         on_ground = all(link.landed_state == ON_GROUND for link in self.links)
-        if on_ground or height < 0.02:
-            self.terminal_info.update(
-                touchdown_t_s=t,
-                touchdown_range_m=r,
-                touchdown_v_rel_mps=float(np.hypot(*(xvp - v_u))),
-                touchdown_link_error_deg=math.degrees(tc.e_xi),
-                touchdown_link_length_m=length,
+        out_t = terminal_step(cycle, t, m, f, g, self.down_ref, self._cycle_dt, on_ground)
+        self.down_ref = out_t.down_ref
+        self._notes()
+        self._send_pair(*out_t.setpoints)
+        self._draw(t, out_t.drawn)
+        if out_t.touchdown is not None:
+            self.terminal_info.update(out_t.touchdown)
+            judge_touchdown(self.gate, out_t.touchdown)
+            self._goto(
+                st.LAND,
+                "on_deck",
+                f"on the deck (range {out_t.r:.3f} m, height {out_t.height_m:.2f} m): disarming",
             )
-            ok = r < TOUCHDOWN_TOL_M
-            self.gate.setdefault("checks", {})["touchdown_range"] = ok
-            self.gate["delivered"] = bool(self.gate.get("delivered")) and ok
-            self._goto("LAND", f"on the deck (range {r:.3f} m, height {height:.2f} m): disarming")
             self._land_started = self.now_s()
-
-    def _deliver(
-        self,
-        t: float,
-        meas: tuple[np.ndarray, ...],
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        guid: dict[str, float],
-    ) -> None:
-        """The terminal gate: judge the delivery (measured states; LOS from the guidance)."""
-        case, cfg = self.case, self.cfg
-        xa, _xva, xb, _xvb, p_u, v_u = meas
-        r, theta, r_dot, _ = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-        v_rel = float(np.hypot(*(xvp - v_u)))
-        ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(xvp[1], xvp[0])
-        # landing angle of the guided formation (in track/reference mode the reference the
-        # vehicles track; at ~0.1 m/s a measured heading is the autopilot's tracking noise)
-        g_vu = guid["v_u"]
-        angle_err = math.degrees(float(wrap(math.atan2(g_vu[1], g_vu[0]) - ref_dir)))
-        heading_err = math.degrees(float(wrap(math.atan2(v_u[1], v_u[0]) - ref_dir)))
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
-        los_err = math.degrees(guid["rho"]) if case.kind == "stationary" else None
-        checks = {
-            "soft": v_rel < case.sim.soft_speed,
-            "landing_angle": abs(angle_err) < ANGLE_TOL_DEG,
-            "link": abs(link_err) < ANGLE_TOL_DEG,
-            "los": los_err is None or abs(los_err) < cfg.los_terminal_deg,
-        }
-        self.gate = {
-            "t_s": t,
-            "r_m": r,
-            "v_rel_mps": v_rel,
-            "touchdown_speed_mps": -r_dot,
-            "los_error_deg": los_err,
-            "los_error_measured_deg": math.degrees(float(wrap(theta - case.theta_d)))
-            if case.kind == "stationary"
-            else None,
-            "landing_angle_error_deg": angle_err,
-            "heading_error_measured_deg": heading_err,
-            "tracking_error_m": self.reference.tracking_error(xa, xb)
-            if self.reference is not None
-            else None,
-            "link_error_deg": link_err,
-            "guidance_r_m": guid["r"],
-            "checks": checks,
-            "delivered": all(checks.values()),
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        self._goto(
-            "TERMINAL",
-            f"delivered at t = {t:.2f} s: r = {r:.4f} m, v_rel = {v_rel:.3f} m/s, "
-            f"angle error {angle_err:.2f} deg, link error {link_err:.2f} deg"
-            + (f" (OUTSIDE tolerance: {', '.join(bad)})" if bad else ""),
-        )
-        if cfg.end == "hold":
-            raise _EndHold("delivered; holding as asked")
-
-    def _command(
-        self,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        a_u: np.ndarray,
-        alpha: float,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-        down: float,
-        v_down: float,
-    ) -> None:
-        assert self.frame is not None
-        f = self.frame
-        # the last word on limits before anything is sent: no UAV beyond a_max, U and the
-        # link inside their envelope (the guidance's speed limiter can ask more than a_max
-        # when a real vehicle's measured speed is already above the limit)
-        env, a_max = self.guidance.plan.envelope, self.case.limits.a_max
-        a_u, c_u = _clamp(a_u, env.a_u_max)
-        alpha_c = float(np.clip(alpha, -env.alpha_max, env.alpha_max))
-        a_a, c_a = _clamp(a_a, a_max)
-        a_b, c_b = _clamp(a_b, a_max)
-        if c_u or c_a or c_b or alpha_c != alpha:
-            self.terminal_info["clamped_cycles"] = self.terminal_info.get("clamped_cycles", 0) + 1
-        alpha = alpha_c
-        if self.cfg.setpoint_mode == "accel":
-            self._send_pair(
-                sp.accel_with_altitude(f, self.a.origin, a_a, down),
-                sp.accel_with_altitude(f, self.b.origin, a_b, down),
-            )
-            return
-        ref = self._reference(xa, xva, xb, xvb)
-        ref.advance(a_u, alpha, self._cycle_dt)
-        ra, rb = ref.uavs(a_u, alpha)
-        self._send_pair(
-            sp.track(f, self.a.origin, ra.pos, ra.vel, ra.acc, down, v_down),
-            sp.track(f, self.b.origin, rb.pos, rb.vel, rb.acc, down, v_down),
-        )
-
-    def _reference(
-        self, xa: np.ndarray, xva: np.ndarray, xb: np.ndarray, xvb: np.ndarray
-    ) -> FormationReference:
-        """The formation reference, anchored (again) at the measured UAVs when off."""
-        ref, case = self.reference, self.case
-        if ref is not None and ref.tracking_error(xa, xb) <= self.cfg.reanchor_m:
-            return ref
-        if ref is not None:
-            err = ref.tracking_error(xa, xb)
-            self.terminal_info["reanchors"] = self.terminal_info.get("reanchors", 0) + 1
-            self._event(f"track reference re-anchored (tracking error {err:.2f} m)", "WARN")
-        self.reference = FormationReference.from_uavs(
-            xa, xva, xb, xvb, case.link.L, case.link.sigma
-        )
-        return self.reference
 
     def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
         if all(not link.armed for link in self.links):
-            self._goto("DONE", "both disarmed on the deck")
+            self._goto(st.DONE, "disarmed", "both disarmed on the deck")
             return
         assert self.frame is not None
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
+                target = press_target(p, float(pp[2]))
                 link.send_setpoint(
                     sp.position(self.frame, link.origin, target), link.last_t_boot_ms
                 )
@@ -922,108 +652,9 @@ class Mission:
 
     # ------------------------------------------------------------------ recording
 
-    def _record_guidance(
-        self,
-        t: float,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        p_u: np.ndarray,
-        v_u: np.ndarray,
-        d: Any,
-    ) -> None:
-        row = {
-            "t": t,
-            "x_u": p_u[0],
-            "y_u": p_u[1],
-            "vx_u": v_u[0],
-            "vy_u": v_u[1],
-            "x_a": xa[0],
-            "y_a": xa[1],
-            "vx_a": xva[0],
-            "vy_a": xva[1],
-            "x_b": xb[0],
-            "y_b": xb[1],
-            "vx_b": xvb[0],
-            "vy_b": xvb[1],
-            "x_p": xp[0],
-            "y_p": xp[1],
-            "vx_p": xvp[0],
-            "vy_p": xvp[1],
-            "link_m": float(np.hypot(*(xa - xb))),
-        }
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        dv = xva - xvb
-        row["xi"] = xi
-        row["omega"] = (math.cos(xi) * dv[1] - math.sin(xi) * dv[0]) / max(row["link_m"], 1e-9)
-        for k in (
-            "r",
-            "theta",
-            "r_dot",
-            "theta_dot",
-            "rho",
-            "S1",
-            "S_los",
-            "S_xi",
-            "e_xi",
-            "a_ux",
-            "a_uy",
-            "a_ux_cmd",
-            "a_uy_cmd",
-            "alpha",
-            "lim_radial",
-            "lim_tangential",
-            "lim_speed",
-            "lim_alpha",
-            "lim_omega",
-        ):
-            row[k] = float(getattr(d, k))
-        row["a_ax"], row["a_ay"] = float(d.a_a[0]), float(d.a_a[1])
-        row["a_bx"], row["a_by"] = float(d.a_b[0]), float(d.a_b[1])
-        for k, v in row.items():
-            self.series.setdefault(k, []).append(float(v))
-
-    def _record_rerun(
-        self,
-        t: float,
-        pa: np.ndarray,
-        pb: np.ndarray,
-        pp: np.ndarray,
-        p_u: np.ndarray,
-        s1: float,
-        s_los: float,
-        s_xi: float,
-        r: float,
-        theta: float,
-        rho: float,
-        e_xi: float,
-        a_u: np.ndarray,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-    ) -> None:
-        if self.rec is None:
-            return
-        u3 = np.array([p_u[0], p_u[1], 0.5 * (pa[2] + pb[2])])
-        length = float(np.hypot(*(pa[:2] - pb[:2])))
-        self.rec.cycle(
-            t,
-            {"A": pa, "B": pb, "U": u3, "P": pp},
-            {
-                "S1": float(s1),
-                "S_los": float(s_los),
-                "S_xi": float(s_xi),
-                "r": r,
-                "theta_deg": math.degrees(theta),
-                "rho_deg": math.degrees(float(rho)),
-                "e_xi_deg": math.degrees(float(e_xi)),
-                "link_error_m": length - self.case.link.L,
-                "alt_m": -float(u3[2]),
-            },
-            {"a_U": a_u, "a_A": a_a, "a_B": a_b},
-        )
+    def _draw(self, t: float, drawn: Any) -> None:
+        if self.rec is not None:
+            self.rec.cycle(t, drawn.positions, drawn.scalars, drawn.vectors)
 
     # ------------------------------------------------------------------ hold and finish
 
@@ -1042,9 +673,9 @@ class Mission:
             "hold_sent_s": self.now_s(),
         }
         was = self.state
-        self._goto("HOLD", reason)
-        if not armed_before and was in ("CONNECT", "PREFLIGHT"):
-            self.state = "ABORTED"
+        self._goto(st.HOLD, "safety_trigger" if fault else "end_hold", reason)
+        if not armed_before and was in (st.CONNECT, st.PREFLIGHT):
+            self._goto(st.ABORTED, "fault", "nothing armed, nothing to hold")
             return
         self.standing = (sp.hold, sp.hold)
         confirmed = {link.name: False for link in self.links}
@@ -1075,7 +706,8 @@ class Mission:
             ),
             "WARN",
         )
-        self.state = "HOLD" if not fault else "ABORTED"
+        if fault:
+            self._goto(st.ABORTED, "fault", "held after a fault")
 
     def _finish(self, reason: str, delivered: bool) -> dict[str, Any]:
         from bridge.outputs import write_json, write_series
@@ -1133,6 +765,12 @@ class Mission:
         return summary
 
 
+def _raise(reason: str | None) -> None:
+    """A safety trigger's verdict: raise SafetyStop with its reason, if it has one."""
+    if reason is not None:
+        raise SafetyStop(reason)
+
+
 def _why(link: AutopilotLink) -> str:
     """The signing refusals behind a link failure, when there are any."""
     c = link.signing_counts()
@@ -1143,19 +781,6 @@ def _why(link: AutopilotLink) -> str:
     if problem is None and refused == 0:
         return ""
     return f" [signing: {problem or ''}{'; ' if problem else ''}{refused} frame(s) refused: {c}]"
-
-
-class _EndHold(SafetyStop):
-    """Not a fault: the mission ends in Hold because the user asked."""
-
-
-def _clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
-    """`a` scaled into the norm `limit`; and whether it had to be."""
-    a = np.asarray(a, dtype=float)
-    n = float(np.hypot(a[0], a[1]))
-    if n <= limit:
-        return a, False
-    return a * (limit / n), True
 
 
 def _timing_stats(timing: dict[str, list[float]]) -> dict[str, Any]:

@@ -1,0 +1,101 @@
+"""How a mission is flown (`MissionConfig`): rates, altitudes, timeouts, tolerances, modes.
+
+The scenario's `Case` says what is flown; this says how. Checked on construction: a bad
+value raises ValueError naming the field and the rule, before anything connects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from bridge import setpoints as sp
+from bridge.platform import FeedRules
+from guidance.scenarios import Case
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """How a mission is flown (the scenario's Case says what is flown)."""
+
+    case: Case
+    setpoint_mode: str = "track"
+    rate_hz: float = 100.0
+    altitude_m: float = 10.0  # mission height above the common origin
+    climb_mps: float = 1.5
+    descent_mps: float = 1.0
+    end: str = "land"  # "land" | "hold"
+    lockstep: bool = False
+    engage_airborne: bool = False  # PIL: vehicles start airborne in OFFBOARD, engage at once
+    telemetry_timeout_s: float = 0.3
+    platform_timeout_s: float = 0.3
+    platform_period_s: float = 0.02
+    # feed rules (bridge.platform.FeedRules): implausible platform messages are dropped
+    platform_max_speed_mps: float = 40.0
+    platform_max_accel_mps2: float = 20.0
+    platform_future_tolerance_s: float = 0.2
+    link_tolerance_m: float = 0.5
+    geofence_m: float = 1000.0
+    ceiling_m: float = 120.0
+    r_terminal_m: float | None = None  # default: the scenario's landing radius
+    los_terminal_deg: float = 0.5
+    connect_timeout_s: float = 10.0
+    reanchor_m: float = 3.0
+    # track mode: the guidance closes its loop on the formation reference ("reference":
+    # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
+    track_feedback: str = "reference"
+    set_failsafe_hold: bool = False
+    check_params: bool = True
+    t_max_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.setpoint_mode not in sp.MODES:
+            raise ValueError(
+                f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})"
+            )
+        if self.track_feedback not in ("reference", "measured"):
+            raise ValueError(
+                f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
+            )
+        if self.end not in ("land", "hold"):
+            raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
+        for name in (
+            "rate_hz",
+            "altitude_m",
+            "climb_mps",
+            "descent_mps",
+            "telemetry_timeout_s",
+            "platform_timeout_s",
+            "platform_max_speed_mps",
+            "platform_max_accel_mps2",
+            "link_tolerance_m",
+            "geofence_m",
+            "ceiling_m",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        v = self.platform_future_tolerance_s
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
+        r = self.r_terminal_m
+        if r is not None and not (math.isfinite(r) and r > 0.0):
+            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
+        if self.altitude_m >= self.ceiling_m:
+            raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def feed_rules(self) -> FeedRules:
+        return FeedRules(
+            self.platform_max_speed_mps,
+            self.platform_max_accel_mps2,
+            self.platform_future_tolerance_s,
+        )
+
+    @property
+    def r_terminal(self) -> float:
+        return self.case.sim.r_land if self.r_terminal_m is None else self.r_terminal_m

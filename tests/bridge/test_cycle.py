@@ -1,0 +1,250 @@
+"""The mission's pure parts with plain arrays, no sockets: the guidance cycle (measured
+states -> setpoints), the terminal gate and descent, the safety triggers, the state table."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from bridge_helpers import MANEUVERING, STATIONARY, case_of
+
+from bridge import safety
+from bridge import setpoints as sp
+from bridge import states as st
+from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
+from bridge.frames import CommonFrame, Geodetic
+from bridge.mission_config import MissionConfig
+from bridge.terminal import (
+    ANGLE_TOL_DEG,
+    TOUCH_HEIGHT_M,
+    TOUCH_PRESS_M,
+    TOUCHDOWN_TOL_M,
+    descend,
+    judge_delivery,
+    judge_touchdown,
+    terminal_step,
+)
+from guidance.allocation import uav_positions, uav_velocities
+from guidance.formation import link_angle, link_rate
+from guidance.platform import acceleration, rk4_step
+
+O = Geodetic(47.397742, 8.545594, 488.0)
+DOWN = -10.0
+Z3 = np.zeros(3)
+
+
+def start(case, down: float = DOWN) -> Measured:
+    """The case's initial state as measured NED states (A, B, platform)."""
+    ini, L, sigma = case.initial, case.link.L, case.link.sigma
+    p_a, p_b = uav_positions(ini.p_u, ini.xi, L, sigma)
+    v_a, v_b = uav_velocities(ini.v_u, ini.xi, ini.omega, L, sigma)
+
+    def ned(v, d=0.0):
+        return np.array([v[0], v[1], d])
+
+    return Measured(
+        ned(p_a, down), ned(v_a), ned(p_b, down), ned(v_b), ned(ini.p_p), ned(ini.v_p), Z3
+    )
+
+
+def bound(cfg: MissionConfig) -> GuidanceCycle:
+    cycle = GuidanceCycle(cfg)
+    cycle.bind(CommonFrame(O), O, O)  # both vehicles' origins at the common one: local = common
+    return cycle
+
+
+def tracked(m: Measured, setpoints, case=None, dt: float = 0.0) -> Measured:
+    """Ideal tracking: each UAV is where its track setpoint put it, at its velocity; the
+    platform (given `case`) moves `dt` on with the scenario's maneuver."""
+    a, b = setpoints
+    pp, vp, ap = m.pp, m.vp, m.ap
+    if case is not None:
+        px, py, vx, vy = rk4_step(pp[0], pp[1], vp[0], vp[1], case.maneuver, dt)
+        ax, ay = acceleration(vx, vy, case.maneuver)
+        pp, vp, ap = np.array([px, py, pp[2]]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
+    return replace(m, pa=a.pos.copy(), va=a.vel.copy(), pb=b.pos.copy(), vb=b.vel.copy(),
+                   pp=pp, vp=vp, ap=ap)  # fmt: skip
+
+
+def test_formation_is_the_equivalent_agent_and_the_link_rate_is_d_xi_dt() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        xa, xb, va, vb = rng.normal(size=(4, 2)) * (5.0, 5.0, 2.0, 2.0)[0]
+        m = Measured(np.r_[xa, -5], np.r_[va, 0], np.r_[xb, -5], np.r_[vb, 0], Z3, Z3, Z3)
+        f = Formation.measured(m, 0.3)
+        np.testing.assert_allclose(f.p_u, 0.7 * xa + 0.3 * xb)
+        h = 1e-6  # omega against the finite difference of xi along the velocities
+        dxi = link_angle(xa + h * va, xb + h * vb) - link_angle(xa - h * va, xb - h * vb)
+        assert f.omega == pytest.approx(
+            math.remainder(dxi, 2 * math.pi) / (2 * h), rel=1e-5, abs=1e-7
+        )
+    # coincident UAVs: finite, no division by zero
+    assert math.isfinite(link_rate(np.zeros(2), np.ones(2), np.zeros(2), -np.ones(2)))
+
+
+def test_accel_mode_sends_the_allocated_accelerations_at_the_altitude() -> None:
+    case = case_of(STATIONARY, "thetaL-90")
+    cycle = bound(MissionConfig(case, setpoint_mode="accel"))
+    m = start(case)
+    f = Formation.measured(m, case.link.sigma)
+    g = cycle.guided(f)
+    assert g is f and cycle.reference is None  # accel: the loop closes on the measured UAVs
+    eng = engagement(g, case.theta_d)
+    out = cycle.step(0.0, m, f, g, eng, DOWN, 0.01)
+    a, b = out.setpoints
+    assert a.type_mask == b.type_mask == sp.MASK_ACCEL_ALT
+    assert a.pos[2] == b.pos[2] == DOWN
+    for s in (a, b):
+        assert float(np.hypot(*s.acc[:2])) <= case.limits.a_max + 1e-12
+    # the row is the measured formation and the decision that made the setpoints
+    assert out.row["x_a"] == f.xa[0] and out.row["link_m"] == pytest.approx(case.link.L)
+    np.testing.assert_allclose(a.acc[:2], [out.row["a_ax"], out.row["a_ay"]], atol=1e-12)
+    assert out.row["r"] == pytest.approx(eng.r)
+
+
+def test_track_mode_setpoints_are_one_rigid_motion_about_the_reference() -> None:
+    case = case_of(MANEUVERING, "M1")
+    cycle = bound(MissionConfig(case))
+    m = start(case)
+    for k in range(200):
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        out = cycle.step(k * 0.01, m, f, g, engagement(g, case.theta_d), DOWN, 0.01)
+        a, b = out.setpoints
+        assert a.type_mask == sp.MASK_PVA
+        assert float(np.hypot(*(a.pos[:2] - b.pos[:2]))) == pytest.approx(case.link.L, abs=1e-9)
+        sigma = case.link.sigma
+        np.testing.assert_allclose((1 - sigma) * a.pos[:2] + sigma * b.pos[:2], cycle.reference.p_u)
+        m = tracked(m, out.setpoints, case, 0.01)
+    assert cycle.drain() == [] and "reanchors" not in cycle.info
+
+
+def test_reference_is_anchored_again_only_when_the_uavs_are_off_it() -> None:
+    case = case_of(STATIONARY, "thetaL-90")
+    cycle = bound(MissionConfig(case, reanchor_m=3.0))
+    m = start(case)
+    f = Formation.measured(m, case.link.sigma)
+    cycle.guided(f)
+    ref = cycle.reference
+    near = Formation.measured(
+        replace(m, pa=m.pa + np.array([2.0, 0, 0]), pb=m.pb + np.array([2.0, 0, 0])),
+        case.link.sigma,
+    )
+    cycle.guided(near)
+    assert cycle.reference is ref and cycle.drain() == []
+    far = Formation.measured(
+        replace(m, pa=m.pa + np.array([4.0, 0, 0]), pb=m.pb + np.array([4.0, 0, 0])),
+        case.link.sigma,
+    )
+    g = cycle.guided(far)
+    assert cycle.reference is not ref and cycle.info["reanchors"] == 1
+    ((text, level),) = cycle.drain()
+    assert level == "WARN" and "4.00 m" in text
+    np.testing.assert_allclose(g.p_u, far.p_u)
+
+
+def test_command_clamps_every_uav_to_a_max_and_counts_it() -> None:
+    case = case_of(STATIONARY, "thetaL-90")
+    cycle = bound(MissionConfig(case, setpoint_mode="accel"))
+    f = Formation.measured(start(case), case.link.sigma)
+    a_max = case.limits.a_max
+    huge = np.array([1e3, -1e3])
+    sa, sb = cycle.command(f, huge, 1e3, huge, -huge, DOWN, 0.0, 0.01)
+    for s in (sa, sb):
+        assert float(np.hypot(*s.acc[:2])) == pytest.approx(a_max)
+    assert cycle.info["clamped_cycles"] == 1
+    cycle.command(f, np.zeros(2), 0.0, np.zeros(2), np.zeros(2), DOWN, 0.0, 0.01)
+    assert cycle.info["clamped_cycles"] == 1
+
+
+@pytest.mark.parametrize(("path", "name"), [(STATIONARY, "thetaL-90"), (STATIONARY, "thetaL-180"),
+                                            (MANEUVERING, "M1")])  # fmt: skip
+def test_ideal_tracking_delivers_through_the_gate_and_lands_on_the_deck(path, name) -> None:
+    """Closed loop over the pure parts only: vehicles that track their setpoints exactly
+    are delivered inside every gate tolerance and touch down on the platform."""
+    case = case_of(path, name)
+    cfg = MissionConfig(case)
+    cycle, dt = bound(cfg), cfg.dt
+    m = start(case)
+    gate = None
+    for k in range(int(case.sim.t_max / dt)):
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        eng = engagement(g, case.theta_d)
+        if eng.r < cfg.r_terminal:
+            gate = judge_delivery(case, cfg.los_terminal_deg, k * dt, f, g, eng, cycle.reference)
+            break
+        out = cycle.step(k * dt, m, f, g, eng, DOWN, dt)
+        m = tracked(m, out.setpoints, case, dt)
+    assert gate is not None, "never delivered"
+    assert gate["delivered"], gate
+    assert abs(gate["landing_angle_error_deg"]) < ANGLE_TOL_DEG
+    assert gate["v_rel_mps"] < case.sim.soft_speed
+    down = DOWN
+    deck = float(m.pp[2])
+    for k in range(int(30.0 / dt)):
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        out_t = terminal_step(cycle, k * dt, m, f, g, down, dt, on_ground=False)
+        down = out_t.down_ref
+        if out_t.touchdown is not None:
+            break
+        m = tracked(m, out_t.setpoints, case, dt)
+    assert out_t.touchdown is not None, "never touched down"
+    assert judge_touchdown(gate, out_t.touchdown) and gate["delivered"]
+    assert out_t.touchdown["touchdown_range_m"] < TOUCHDOWN_TOL_M
+    assert out_t.height_m < TOUCH_HEIGHT_M and deck - 1e-9 <= down <= deck + TOUCH_PRESS_M
+
+
+def test_descent_profile_reaches_the_deck_press_and_holds() -> None:
+    down, v = -10.0, None
+    for _ in range(2000):
+        down, v = descend(down, 0.0, 1.0, 0.01)
+    assert down == TOUCH_PRESS_M and v == 0.0
+    d1, v1 = descend(-10.0, 0.0, 1.0, 0.01)
+    assert d1 == pytest.approx(-9.99) and v1 == 1.0
+
+
+def test_touchdown_off_the_deck_is_not_a_delivery() -> None:
+    gate = {"delivered": True, "checks": {"soft": True}}
+    assert not judge_touchdown(gate, {"touchdown_range_m": 2 * TOUCHDOWN_TOL_M})
+    assert gate["delivered"] is False and gate["checks"]["touchdown_range"] is False
+
+
+def test_safety_triggers_name_their_reason() -> None:
+    assert safety.stale_telemetry("A", 0.2, 0.3) is None
+    assert "telemetry 0.400 s old" in safety.stale_telemetry("A", 0.4, 0.3)
+    assert safety.stale_telemetry("A", math.inf, 0.3) is not None  # never heard: stale
+    assert (
+        safety.non_finite_telemetry("B", np.array([0, math.nan, 0]), Z3)
+        == "B: non-finite telemetry"
+    )
+    assert safety.stretched_link(5.0, 5.0, 0.5, "link stretched") is None
+    assert safety.stretched_link(5.6, 5.0, 0.5, "link stretched").startswith(
+        "link stretched: |A-B|"
+    )
+    assert safety.geofence("A", np.array([999.0, 0, -119]), 1000.0, 120.0) is None
+    assert "geofence: A" in safety.geofence("A", np.array([0, 0, -121.0]), 1000.0, 120.0)
+    assert safety.timed_out(10.0, 10.0) is None and safety.timed_out(10.1, 10.0)
+    assert safety.left_offboard("A", False, "AUTO.LOITER") == "A: left OFFBOARD (now AUTO.LOITER)"
+    # 45 deg tilt allows g m/s^2: a 10 m/s^2 mission is refused, 9 is not
+    assert "MPC_TILTMAX_AIR" in safety.vehicle_limits("A", 5.0, 10.0, 25.0, 25.0, 45.0)
+    assert safety.vehicle_limits("A", 5.0, 9.0, 25.0, 25.0, 45.0) is None
+    assert "MPC_XY_VEL_MAX" in safety.vehicle_limits("A", 30.0, 9.0, 25.0, 25.0, 45.0)
+
+
+def test_state_machine_takes_only_table_transitions_and_logs_the_condition() -> None:
+    logged: list[str] = []
+    sm = st.StateMachine(logged.append)
+    sm.goto(st.PREFLIGHT, "connected", "both autopilots connected")
+    assert logged == ["CONNECT -> PREFLIGHT [connected]: both autopilots connected"]
+    with pytest.raises(st.TransitionError):
+        sm.goto(st.LAND, "on_deck", "skipping the flight")
+    with pytest.raises(st.TransitionError):
+        sm.goto(st.ARM, "delivered", "wrong condition")
+    assert sm.state == st.PREFLIGHT
+    for s in (st.CONNECT, st.PREFLIGHT, st.ARM, st.TAKEOFF, st.GUIDANCE, st.TERMINAL, st.LAND):
+        assert "safety_trigger" in st.ALLOWED[(s, st.HOLD)]  # every state can be held
+    assert (st.DONE, st.HOLD) not in st.ALLOWED
