@@ -1,7 +1,13 @@
-"""The guidance service: one mission as an explicit state machine, safety always on.
+"""The guidance service: one mission, sequenced by a small state machine, safety always on.
 
     CONNECT -> PREFLIGHT -> ARM -> TAKEOFF -> GUIDANCE -> TERMINAL -> LAND -> DONE
                                    (any flying state) --safety--> HOLD -> ABORTED
+
+This module does the I/O and the sequencing only; the parts are pure and tested apart:
+the states and transitions (`bridge.states`, every transition with its named condition),
+the guidance cycle from measured states to setpoints (`bridge.cycle`), the safety
+triggers (`bridge.safety`), the terminal phase: gate, descent, touchdown
+(`bridge.terminal`), the configuration (`bridge.mission_config`).
 
 CONNECT: a heartbeat from both (PX4 autopilot, component 1), their origins
 (GPS_GLOBAL_ORIGIN, else HOME_POSITION), telemetry rates. PREFLIGHT: both report
@@ -10,8 +16,7 @@ position, |A-B| within tolerance of L, the platform fresh and finite, the vehicl
 loss behaviour (COM_OF_LOSS_T, COM_OBL_RC_ACT) stated (or set to Hold). ARM: position
 setpoints stream, both switch to OFFBOARD, both arm. TAKEOFF: one shared climb profile
 so both reach the mission altitude together. GUIDANCE: each cycle the paper's guidance
-on the measured states (`guidance.controller.Guidance`), setpoints per mode
-(`bridge.setpoints`). TERMINAL: once delivered (range, relative speed, LOS error inside
+on the measured states. TERMINAL: once delivered (range, relative speed, LOS error inside
 tolerance), track the platform horizontally and descend onto it. LAND: disarm on the
 ground (or HOLD above the platform when asked). Every transition is logged.
 
@@ -25,6 +30,10 @@ Clocks: in lockstep the vehicles' `time_boot_ms` is the mission clock (one emula
 world), the cycle is paced by their telemetry and the platform publisher is paced by the
 clock the service publishes (`bridge.platform.SimClock`); in real time the monotonic
 clock paces a fixed-rate loop and ages are arrival ages.
+
+Over 500 lines because the I/O of one mission is one sequence (connect, preflight, arm,
+take off, fly, hold, finish) that reads best in one place; each step's computation lives
+in the pure modules above.
 """
 
 from __future__ import annotations
@@ -41,31 +50,23 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from bridge import safety
 from bridge import setpoints as sp
-from bridge.frames import CommonFrame, ned_to_paper
+from bridge import states as st
+from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
+from bridge.frames import CommonFrame
 from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
-from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
+from bridge.mission_config import MissionConfig
+from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
+from bridge.safety import EndHold, GateHold, SafetyStop
+from bridge.terminal import contact, delivery_text, gated_step, judge_delivery, press_target
 from guidance.controller import Guidance
-from guidance.engagement import relative_state, wrap
-from guidance.gate import (
-    DESCEND,
-    GIVE_UP,
-    GateLimits,
-    GateState,
-    TerminalGate,
-    evaluate,
-    judge_touchdown,
-)
+from guidance.gate import GIVE_UP, TerminalGate
 from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
-from guidance.reference import FormationReference, terminal_command
-from guidance.scenarios import Case
 
-G = 9.80665
-ANGLE_TOL_DEG = 1.0  # SPEC 5: landing-angle and link errors under 1 deg
-TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
-TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
-FLYING = ("ARM", "TAKEOFF", "GUIDANCE", "TERMINAL")
+__all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
+
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
     1: "Altitude mode (without manual input PX4 descends)",
@@ -76,136 +77,6 @@ OBL_ACTIONS = {
     6: "Terminate (motors off)",
     7: "Disarm",
 }
-
-
-class SafetyStop(Exception):  # noqa: N818 - a stop, not an error
-    """A safety trigger; the message is the reason."""
-
-
-@dataclass(frozen=True)
-class MissionConfig:
-    """How a mission is flown (the scenario's Case says what is flown)."""
-
-    case: Case
-    setpoint_mode: str = "track"
-    rate_hz: float = 100.0
-    altitude_m: float = 10.0  # mission height above the common origin
-    climb_mps: float = 1.5
-    descent_mps: float = 1.0
-    end: str = "land"  # "land" | "hold"
-    lockstep: bool = False
-    engage_airborne: bool = False  # PIL: vehicles start airborne in OFFBOARD, engage at once
-    telemetry_timeout_s: float = 0.3
-    platform_timeout_s: float = 0.3
-    platform_period_s: float = 0.02
-    # feed rules (bridge.platform.FeedRules): implausible platform messages are dropped
-    platform_max_speed_mps: float = 40.0
-    platform_max_accel_mps2: float = 20.0
-    platform_future_tolerance_s: float = 0.2
-    link_tolerance_m: float = 0.5
-    geofence_m: float = 1000.0
-    ceiling_m: float = 120.0
-    r_terminal_m: float | None = None  # default: the scenario's landing radius
-    los_terminal_deg: float = 0.5
-    connect_timeout_s: float = 10.0
-    reanchor_m: float = 3.0
-    # track mode: the guidance closes its loop on the formation reference ("reference":
-    # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
-    track_feedback: str = "reference"
-    set_failsafe_hold: bool = False
-    check_params: bool = True
-    t_max_s: float | None = None
-    # the terminal gate (guidance.gate): descent only while every check holds; a failed
-    # check -> go around (climb to altitude_m over the platform) and retry; after
-    # max_attempts or gate_budget_s a commanded hold away from the deck
-    max_attempts: int = 3
-    gate_budget_s: float = 90.0
-    gate_r_m: float = 0.1  # range under which a descent may start (SPEC touchdown range)
-    gate_abort_r_m: float = 0.25  # range beyond which a descent is abandoned
-    gate_fresh_s: float = 0.2  # every state younger than this during the descent
-    # latency compensation (guidance.latency): TIMESYNC every timesync_period_s, each
-    # state predicted to the moment the setpoint acts; beyond max_horizon_s: stale, hold
-    latency_compensation: bool = True
-    timesync_period_s: float = 0.1
-    max_horizon_s: float = 0.4
-
-    def __post_init__(self) -> None:
-        if self.setpoint_mode not in sp.MODES:
-            raise ValueError(
-                f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})"
-            )
-        if self.track_feedback not in ("reference", "measured"):
-            raise ValueError(
-                f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
-            )
-        if self.end not in ("land", "hold"):
-            raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
-        for name in (
-            "rate_hz",
-            "altitude_m",
-            "climb_mps",
-            "descent_mps",
-            "telemetry_timeout_s",
-            "platform_timeout_s",
-            "platform_max_speed_mps",
-            "platform_max_accel_mps2",
-            "link_tolerance_m",
-            "geofence_m",
-            "ceiling_m",
-            "gate_budget_s",
-            "gate_r_m",
-            "gate_abort_r_m",
-            "gate_fresh_s",
-            "timesync_period_s",
-            "max_horizon_s",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
-        v = self.platform_future_tolerance_s
-        if not (math.isfinite(v) and v >= 0.0):
-            raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
-        r = self.r_terminal_m
-        if r is not None and not (math.isfinite(r) and r > 0.0):
-            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
-        if self.altitude_m >= self.ceiling_m:
-            raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
-        if isinstance(self.max_attempts, bool) or not (
-            isinstance(self.max_attempts, int) and self.max_attempts >= 1
-        ):
-            raise ValueError(f"max_attempts: must be an integer >= 1 (got {self.max_attempts!r})")
-        if self.gate_abort_r_m < self.gate_r_m:
-            raise ValueError(
-                f"gate_abort_r_m: must be >= gate_r_m ({self.gate_r_m}) (got {self.gate_abort_r_m})"
-            )
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.rate_hz
-
-    @property
-    def feed_rules(self) -> FeedRules:
-        return FeedRules(
-            self.platform_max_speed_mps,
-            self.platform_max_accel_mps2,
-            self.platform_future_tolerance_s,
-        )
-
-    @property
-    def gate_limits(self) -> GateLimits:
-        return GateLimits(
-            soft_speed=self.case.sim.soft_speed,
-            r_gate=self.gate_r_m,
-            r_abort=self.gate_abort_r_m,
-            angle_tol_deg=ANGLE_TOL_DEG,
-            link_tol_deg=ANGLE_TOL_DEG,
-            los_tol_deg=self.los_terminal_deg,
-            fresh_s=self.gate_fresh_s,
-        )
-
-    @property
-    def r_terminal(self) -> float:
-        return self.case.sim.r_land if self.r_terminal_m is None else self.r_terminal_m
 
 
 @dataclass
@@ -255,8 +126,8 @@ class Mission:
         self.links = (link_a, link_b)
         self.feed, self.out, self.rec, self.clock_pub = feed, out, recorder, clock_pub
         self._print = log
-        self.state = "CONNECT"
-        self.guidance = Guidance(self.case, cfg.dt)
+        self.machine = st.StateMachine(self._event)
+        self.cycle = GuidanceCycle(cfg)
         self.frame: CommonFrame | None = None
         self.stop = _Stop()
         self.events: list[dict[str, Any]] = []
@@ -267,14 +138,14 @@ class Mission:
         self.last_cycle_ms = -1
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
-        self.reference: FormationReference | None = None
         self.down_ref = 0.0
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
-        self.terminal_info: dict[str, Any] = {}
+        self.terminal_info: dict[str, Any] = self.cycle.info
         self.tgate = TerminalGate(cfg.max_attempts, cfg.gate_budget_s)
         self.touchdown: dict[str, Any] | None = None
-        self._approach: tuple[float, float | None] | None = None  # entry angle, LOS (deg)
+        self._approach: tuple[float | None, float | None] = (None, None)  # at delivery (deg)
+        self.terminal_hist: dict[str, list[float]] = {}
         # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
         # horizons, their history (summary), the raw (unpredicted) samples
         self._accel = {link.name: AccelEstimator() for link in self.links}
@@ -284,8 +155,6 @@ class Mission:
         self.latency_hist: dict[str, list[float]] = {}
         self._raw: tuple[np.ndarray, ...] | None = None
         self._platform_msg: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._rr_extra: dict[str, float] = {}
-        self.terminal_hist: dict[str, list[float]] = {}
         self._last_timesync = -math.inf
         self._lat_used: dict[str, tuple[float, float]] = {}  # (offset, one-way) flown on
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
@@ -303,6 +172,14 @@ class Mission:
         feed.rules = cfg.feed_rules
         if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
             feed.sim_now_us = self.platform_now_us
+
+    @property
+    def state(self) -> str:
+        return self.machine.state
+
+    @property
+    def guidance(self) -> Guidance:
+        return self.cycle.guidance
 
     # ------------------------------------------------------------------ logging
 
@@ -325,9 +202,13 @@ class Mission:
         if self.rec is not None:
             self.rec.event(te, f"{self.state}: {text}", level)
 
-    def _goto(self, state: str, why: str) -> None:
-        old, self.state = self.state, state
-        self._event(f"{old} -> {state}: {why}")
+    def _goto(self, state: str, condition: str, why: str) -> None:
+        self.machine.goto(state, condition, why)
+
+    def _notes(self) -> None:
+        """Log what the pure cycle noted (re-anchors)."""
+        for text, level in self.cycle.drain():
+            self._event(text, level)
 
     # ------------------------------------------------------------------ clocks
 
@@ -400,6 +281,31 @@ class Mission:
         self.horizons = {k: v + up for k, v in ages.items()}
         self.horizons["uplink"] = up
 
+    def _record_latency(self) -> None:
+        for k, v in self.ages.items():
+            self.latency_hist.setdefault(f"age_{k}_s", []).append(v)
+        for k, v in self.horizons.items():
+            self.latency_hist.setdefault(f"horizon_{k}_s", []).append(v)
+
+    def latency_summary(self) -> dict[str, Any]:
+        """The estimated one-way latencies (TIMESYNC) and the ages/horizons flown on."""
+        out: dict[str, Any] = {"compensation": self.cfg.latency_compensation}
+        for link in self.links:
+            est = link.sync.estimate()
+            used = self._lat_used.get(link.name, (None, None))
+            out[link.name] = {
+                "one_way_s": est.one_way_s if est else None,
+                "rtt_s": est.rtt_s if est else None,
+                "clock_offset_s": est.offset_s if est else None,
+                "exchanges": est.n if est else 0,
+                # what the prediction used (lockstep: less one step of quantization)
+                "clock_offset_used_s": used[0],
+                "one_way_used_s": used[1],
+                "rejected": link.sync.rejected,
+            }
+        out["stats"] = _timing_stats(self.latency_hist)
+        return out
+
     def telemetry_age(self, link: AutopilotLink) -> float:
         if link.kin is None:
             return math.inf
@@ -457,10 +363,10 @@ class Mission:
             delivered = bool(self.gate.get("delivered"))
             td = self.touchdown
             reason = "mission complete" if td is None or td["soft"] else str(td["reason"])
-        except _GateHold as exc:
+        except GateHold as exc:
             reason = str(exc)
-            self._hold(reason, fault=False)
-        except _EndHold as exc:
+            self._hold(reason, fault=False, condition="gate_gave_up")
+        except EndHold as exc:
             reason = str(exc)
             delivered = bool(self.gate.get("delivered"))
             self._hold(reason, fault=False)
@@ -510,17 +416,19 @@ class Mission:
                 f"{link.name}: origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m "
                 f"({link.origin_source})"
             )
-        assert self.a.origin is not None
+        assert self.a.origin is not None and self.b.origin is not None
         self.frame = CommonFrame(self.a.origin)
-        self._goto("PREFLIGHT", "both autopilots connected")
+        self.cycle.bind(self.frame, self.a.origin, self.b.origin)
+        self._goto(st.PREFLIGHT, "connected", "both autopilots connected")
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
-
-        In lockstep both are brought to the same instant (the newest vehicle clock) with
-        their velocities: over a jittery link A's and B's latest samples can be of
-        different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
-        is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
+        """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors), each predicted to the
+        moment the setpoint computed from it acts (`_update_latency`: its age + the
+        uplink; constant acceleration, estimated from the velocity samples). Beyond
+        `max_horizon_s` nothing is extrapolated: the state is stale, a safety stop. With
+        compensation off, in lockstep both are brought to the newest vehicle clock with
+        their velocities (A's and B's samples can be of different steps). The raw
+        samples stay in `_raw` (the touchdown is judged on them)."""
         assert self.frame is not None
         out, raw = [], []
         if not self.ages:
@@ -535,34 +443,34 @@ class Mission:
                 self._accel_t[link.name] = link.kin.t_boot_ms
                 self._accel[link.name].update(link.kin.t_boot_ms * 1e-3, vel)
             acc = self._accel[link.name].a
-            if not self.cfg.latency_compensation:
-                acc = None  # as before: velocity only, lockstep only
+            if not self.cfg.latency_compensation or acc is None:
+                acc = np.zeros(3)  # as before: velocity only
             h = self.horizons.get(link.name, 0.0)
             if h > self.cfg.max_horizon_s:
                 why = horizon_problem(link.name, h, self.cfg.max_horizon_s)
-                if self.state in FLYING:
+                if self.state in st.FLYING:
                     raise SafetyStop(str(why))
                 h = 0.0
-            pos, vel = predict(pos, vel, np.zeros(3) if acc is None else acc, h)
+            pos, vel = predict(pos, vel, acc, h)
             out += [pos, vel]
         self._raw = tuple(raw)
         return out[0], out[1], out[2], out[3]
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.frame is not None
-        st = self.feed.latest
-        if st is None:
+        latest = self.feed.latest
+        if latest is None:
             raise SafetyStop("platform: no state received" + self.feed.drop_note())
-        if not finite_state(st):
-            raise SafetyStop(f"platform: non-finite state (seq {st.seq})")
+        if not finite_state(latest):
+            raise SafetyStop(f"platform: non-finite state (seq {latest.seq})")
         fix = self.feed.fix(self.frame, self.platform_now_us())
         assert fix is not None
-        if fix.age_s > self.cfg.platform_timeout_s:
-            raise SafetyStop(
-                f"platform: state {fix.age_s:.3f} s old (timeout {self.cfg.platform_timeout_s} s)"
-                + self.feed.drop_note()
-            )
+        stale = safety.stale_platform(fix.age_s, self.cfg.platform_timeout_s)
+        if stale is not None:
+            raise SafetyStop(stale + self.feed.drop_note())
         self._update_latency(fix.age_s)
+        pos = self.frame.from_local(latest.origin, latest.pos_ned)
+        self._platform_msg = (pos, latest.vel_ned.copy(), latest.acc_ned.copy())
         if not self.cfg.latency_compensation:
             return fix.pos, fix.vel, fix.acc
         h = self.horizons["platform"]
@@ -571,9 +479,7 @@ class Mission:
             raise SafetyStop(why + self.feed.drop_note())
         # from the message itself (not the feed's constant-acceleration fix), by the
         # platform's own maneuver model
-        pos = self.frame.from_local(st.origin, st.pos_ned)
-        self._platform_msg = (pos, st.vel_ned.copy(), st.acc_ned.copy())
-        return predict_platform(pos, st.vel_ned, st.acc_ned, h)
+        return predict_platform(pos, latest.vel_ned, latest.acc_ned, h)
 
     def _preflight(self) -> None:
         cfg, case = self.cfg, self.case
@@ -602,11 +508,7 @@ class Mission:
             self.feed.wait_for(self._platform_min_stamp(), 1.0)
         p_a, _, p_b, _ = self._positions()
         length = float(np.hypot(*(p_a[:2] - p_b[:2])))
-        if abs(length - case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"preflight: |A-B| = {length:.3f} m, L = {case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(safety.stretched_link(length, case.link.L, cfg.link_tolerance_m, "preflight"))
         p_p, _, _ = self._platform()
         self.deck_down = float(p_p[2])
         self._event(
@@ -615,7 +517,7 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
-        self._goto("ARM", "preflight passed")
+        self._goto(st.ARM, "preflight_passed", "preflight passed")
 
     def _check_limits(self) -> None:
         lim = self.case.limits
@@ -640,22 +542,7 @@ class Mission:
                 vals["MPC_TILTMAX_AIR"],
             )
             assert v_max is not None and a_hor is not None and tilt is not None
-            a_tilt = G * math.tan(math.radians(tilt))
-            if lim.v_max > v_max + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission speed limit {lim.v_max} m/s exceeds {link.name}'s "
-                    f"MPC_XY_VEL_MAX = {v_max:g} m/s"
-                )
-            if lim.a_max > a_hor + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds "
-                    f"{link.name}'s MPC_ACC_HOR_MAX = {a_hor:g} m/s^2"
-                )
-            if lim.a_max > a_tilt + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds what "
-                    f"{link.name}'s MPC_TILTMAX_AIR = {tilt:g} deg allows ({a_tilt:.2f} m/s^2)"
-                )
+            _raise(safety.vehicle_limits(link.name, lim.v_max, lim.a_max, v_max, a_hor, tilt))
             if self.cfg.set_failsafe_hold:
                 res = link.set_param("COM_OBL_RC_ACT", 5, integer=True, tick=self._stream)
                 if res is not Result.SUCCESS:
@@ -703,7 +590,7 @@ class Mission:
             res = link.arm(tick=self._stream)
             if res is not Result.SUCCESS:
                 raise SafetyStop(f"{link.name}: arming refused ({res.value})" + _why(link))
-        self._goto("TAKEOFF", "both armed")
+        self._goto(st.TAKEOFF, "armed", "both armed")
 
     def _engage_airborne(self) -> None:
         """PIL: the vehicles start airborne in the scenario's state; engage now."""
@@ -712,8 +599,7 @@ class Mission:
         for link in self.links:
             if link.mode != OFFBOARD or not link.armed:
                 raise SafetyStop(f"{link.name}: not airborne in OFFBOARD ({mode_name(link.mode)})")
-        self.state = "TAKEOFF"
-        self._goto("GUIDANCE", "airborne start")
+        self._goto(st.GUIDANCE, "airborne_start", "airborne start")
         self.t_engage_s = self.now_s()
 
     # ------------------------------------------------------------------ the loop
@@ -752,10 +638,10 @@ class Mission:
         self.standing = None
         next_t = time.monotonic()
         p_a, _, _, _ = self._positions()
-        if self.state == "TAKEOFF":
+        if self.state == st.TAKEOFF:
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
-        while self.state not in ("DONE",):
+        while self.state != st.DONE:
             next_t += cfg.dt
             jitter = self._wait_cycle(next_t)
             if not cfg.lockstep and jitter > 0.5:
@@ -778,73 +664,41 @@ class Mission:
             pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
             pa, va, pb, vb = self._positions()
             self._record_latency()
+            m = Measured(pa, va, pb, vb, pp, vp, ap)
             self._check_geometry(pa, pb)
-            if self.state == "TAKEOFF":
+            if self.state == st.TAKEOFF:
                 self._takeoff_cycle(pa, pb, target_down)
-            elif self.state in ("GUIDANCE", "TERMINAL"):
+            elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
-                self._guidance_cycle(pa, va, pb, vb, pp, vp, ap, target_down)
+                self._guided_cycle(m, target_down)
                 self.timing["compute_s"].append(time.perf_counter() - t0)
                 rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
                 self.timing["latency_s"].append(time.monotonic() - rx)
                 self.timing["jitter_s"].append(jitter)
-                if self.t_engage_s is not None and self.now_s() - self.t_engage_s > t_max:
-                    raise SafetyStop(f"time-out: not delivered within {t_max:g} s")
-            elif self.state == "LAND":
+                if self.t_engage_s is not None:
+                    _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
+            elif self.state == st.LAND:
                 self._land_cycle(pa, pb, pp, vp)
 
-    def _record_latency(self) -> None:
-        for k, v in self.ages.items():
-            self.latency_hist.setdefault(f"age_{k}_s", []).append(v)
-        for k, v in self.horizons.items():
-            self.latency_hist.setdefault(f"horizon_{k}_s", []).append(v)
-
-    def latency_summary(self) -> dict[str, Any]:
-        """The estimated one-way latencies (TIMESYNC) and the ages/horizons flown on."""
-        out: dict[str, Any] = {"compensation": self.cfg.latency_compensation}
-        for link in self.links:
-            est = link.sync.estimate()
-            out[link.name] = {
-                "one_way_s": est.one_way_s if est else None,
-                "rtt_s": est.rtt_s if est else None,
-                "clock_offset_s": est.offset_s if est else None,
-                "exchanges": est.n if est else 0,
-                # what the prediction used (lockstep: less one step of quantization)
-                "clock_offset_used_s": self._lat_used.get(link.name, (None, None))[0],
-                "one_way_used_s": self._lat_used.get(link.name, (None, None))[1],
-                "rejected": link.sync.rejected,
-            }
-        out["stats"] = _timing_stats(self.latency_hist)
-        return out
-
     def _check_links(self) -> None:
+        timeout = self.cfg.telemetry_timeout_s
         for link in self.links:
-            age = self.telemetry_age(link)
-            if age > self.cfg.telemetry_timeout_s:
-                raise SafetyStop(
-                    f"{link.name}: telemetry {age:.3f} s old "
-                    f"(timeout {self.cfg.telemetry_timeout_s} s)" + _why(link)
-                )
+            stale = safety.stale_telemetry(link.name, self.telemetry_age(link), timeout)
+            if stale is not None:
+                raise SafetyStop(stale + _why(link))
             assert link.kin is not None
-            if not (np.all(np.isfinite(link.kin.pos)) and np.all(np.isfinite(link.kin.vel))):
-                raise SafetyStop(f"{link.name}: non-finite telemetry")
-            if self.state in ("TAKEOFF", "GUIDANCE", "TERMINAL") and link.mode != OFFBOARD:
-                raise SafetyStop(f"{link.name}: left OFFBOARD (now {mode_name(link.mode)})")
+            _raise(safety.non_finite_telemetry(link.name, link.kin.pos, link.kin.vel))
+            if self.state in st.OFFBOARD_REQUIRED:
+                _raise(safety.left_offboard(link.name, link.mode == OFFBOARD, mode_name(link.mode)))
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
         length = float(np.hypot(*(pa[:2] - pb[:2])))
-        if abs(length - self.case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"link stretched: |A-B| = {length:.3f} m, L = {self.case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(
+            safety.stretched_link(length, self.case.link.L, cfg.link_tolerance_m, "link stretched")
+        )
         for name, p in (("A", pa), ("B", pb)):
-            if float(np.hypot(p[0], p[1])) > cfg.geofence_m or -p[2] > cfg.ceiling_m:
-                raise SafetyStop(
-                    f"geofence: {name} at N {p[0]:.1f} E {p[1]:.1f} alt {-p[2]:.1f} m "
-                    f"(radius {cfg.geofence_m} m, ceiling {cfg.ceiling_m} m)"
-                )
+            _raise(safety.geofence(name, p, cfg.geofence_m, cfg.ceiling_m))
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
@@ -869,184 +723,66 @@ class Mission:
             for link in self.links
         )
         if self.down_ref <= target_down and ok and still:
-            self._goto("GUIDANCE", f"both at {-target_down:.1f} m")
+            self._goto(st.GUIDANCE, "at_altitude", f"both at {-target_down:.1f} m")
             self.t_engage_s = self.now_s()
 
-    def _guidance_cycle(
-        self,
-        pa: np.ndarray,
-        va: np.ndarray,
-        pb: np.ndarray,
-        vb: np.ndarray,
-        pp: np.ndarray,
-        vp: np.ndarray,
-        ap: np.ndarray,
-        target_down: float,
-    ) -> None:
-        assert self.frame is not None and self.t_engage_s is not None
-        cfg, case = self.cfg, self.case
-        xa, xva, xb, xvb = ned_to_paper(pa), ned_to_paper(va), ned_to_paper(pb), ned_to_paper(vb)
-        xp, xvp = ned_to_paper(pp), ned_to_paper(vp)
-        p_u = (1.0 - case.link.sigma) * xa + case.link.sigma * xb
-        v_u = (1.0 - case.link.sigma) * xva + case.link.sigma * xvb
+    def _guided_cycle(self, m: Measured, target_down: float) -> None:
+        """GUIDANCE and TERMINAL: the pure cycle's setpoints sent, its records kept."""
+        assert self.t_engage_s is not None
+        cfg, case, cycle = self.cfg, self.case, self.cycle
         t = self.now_s() - self.t_engage_s
-        meas = (xa, xva, xb, xvb, p_u, v_u)
-        if cfg.setpoint_mode == "track" and cfg.track_feedback == "reference":
-            ref = self._reference(xa, xva, xb, xvb)
-            ra, rb = ref.uavs(np.zeros(2), 0.0)
-            xa, xva, xb, xvb = ra.pos, ra.vel, rb.pos, rb.vel
-            p_u, v_u = ref.p_u.copy(), ref.v_u.copy()
-        if self.state == "GUIDANCE":
-            r, theta, _r_dot, _theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-            rho = float(wrap(theta - case.theta_d))
-            v_rel = float(np.hypot(*(xvp - v_u)))
-            if r < cfg.r_terminal:
-                self._deliver(t, meas, xp, xvp, {"r": r, "rho": rho, "v_rel": v_rel, "v_u": v_u})
-            else:
-                cmd = self.guidance.step(xa, xva, xb, xvb, xp, xvp)
-                d = cmd.decision
-                a_u = np.array([float(d.a_ux), float(d.a_uy)])
-                alpha = float(d.alpha)
-                self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
-                self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
-                self._record_rerun(
-                    t,
-                    pa,
-                    pb,
-                    pp,
-                    p_u,
-                    d.S1,
-                    d.S_los,
-                    d.S_xi,
-                    r,
-                    theta,
-                    d.rho,
-                    d.e_xi,
-                    a_u,
-                    cmd.a_a,
-                    cmd.a_b,
-                )
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        self._notes()
+        if self.state == st.GUIDANCE:
+            eng = engagement(g, case.theta_d)
+            if eng.r >= cfg.r_terminal:
+                out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
+                self._notes()
+                for k, v in out.row.items():
+                    self.series.setdefault(k, []).append(v)
+                self._send_pair(*out.setpoints)
+                self._draw(t, out.drawn)
                 return
-        guided = (xa, xva, xb, xvb, p_u, v_u)  # the reference in track/reference mode
-        self._terminal_cycle(t, pa, pb, pp, ap, meas, guided, xp, xvp, target_down)
-
-    def _terminal_cycle(
-        self,
-        t: float,
-        pa: np.ndarray,
-        pb: np.ndarray,
-        pp: np.ndarray,
-        ap: np.ndarray,
-        meas: tuple[np.ndarray, ...],
-        guided: tuple[np.ndarray, ...],
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        target_down: float,
-    ) -> None:
-        """TERMINAL: track the platform; descend only while the gate's checks hold
-        (guidance.gate), go around and retry when one fails, hold after the last.
-        The gate judges the measured (predicted) states. The tracking law closes U's
-        loop on the measured U (over a 20 m/s platform the vehicles lag their reference
-        by about 0.3 m: tracking the reference would never bring the measured range
-        under the gate's) and the link's on the guided link (the formation reference in
-        track/reference mode: the measured angle in that loop amplifies its limit
-        cycle beyond 5 deg)."""
-        cfg, case = self.cfg, self.case
-        ga, gva, gb, gvb, _gp_u, gv_u = guided
-        mp_u, mv_u = meas[4], meas[5]
-        gxi = math.atan2(ga[1] - gb[1], ga[0] - gb[0])
-        e = np.array([math.cos(gxi), math.sin(gxi)])
-        dv = gva - gvb
-        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(float(np.hypot(*(ga - gb))), 1e-9)
-        tc = terminal_command(self.guidance.plan, mp_u, mv_u, gxi, omega, xp, xvp, ned_to_paper(ap))
-        v_guided = gv_u
-        xa, _xva, xb, _xvb, p_u, v_u = meas
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        deck = float(pp[2])
-        height = min(deck - float(pa[2]), deck - float(pb[2]))
-        stationary = case.kind == "stationary"
-        # the approach (landing angle and LOS on a stationary platform) is judged at the
-        # first entry from the guidance's delivery; a moving platform's heading always
-        if self.tgate.attempts or self._approach is None:
-            approach: tuple[float | None, float | None] = (None, None)
-        else:
-            approach = self._approach
-        if stationary:
-            angle = approach[0]
-        else:
-            ref_dir = math.atan2(xvp[1], xvp[0])
-            angle = math.degrees(float(wrap(math.atan2(v_guided[1], v_guided[0]) - ref_dir)))
-        gs = GateState(
-            r=float(np.hypot(*(xp - p_u))),
-            v_rel=float(np.hypot(*(xvp - v_u))),
-            speed_u=float(np.hypot(*v_guided)),
-            landing_angle_err_deg=angle,
-            link_err_deg=math.degrees(float(wrap(xi - case.link.xi_d))),
-            los_err_deg=approach[1] if stationary else None,
-            ages_s=dict(self.ages),
-            stationary=stationary,
-        )
-        verdict = evaluate(gs, cfg.gate_limits, descent=self.tgate.phase == DESCEND)
+            # the guidance delivered: the gate's first judgement (reported), then this
+            # same cycle flies the terminal phase, descending only while the gate allows
+            self.gate = judge_delivery(case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference)
+            self._approach = (self.gate["landing_angle_error_deg"], self.gate["los_error_deg"])
+            self._goto(
+                st.TERMINAL,
+                "delivered",
+                delivery_text(self.gate) + "; tracking the platform at the mission height",
+            )
+            if cfg.end == "hold":
+                raise EndHold("delivered; holding as asked")
+        out_t = gated_step(
+            cycle, self.tgate, cfg.gate_limits, t, m, f, g, self.down_ref, target_down,
+            self._cycle_dt, self.ages, self._approach,
+        )  # fmt: skip
+        self.down_ref = out_t.down_ref
+        if out_t.decision.event:
+            self._event(out_t.decision.event, out_t.decision.level)
+        if out_t.decision.phase == GIVE_UP:
+            raise GateHold(self.tgate.give_up_reason)
+        gs = out_t.state
         for k, v in (("v_rel_mps", gs.v_rel), ("range_m", gs.r), ("link_err_deg", gs.link_err_deg)):
             self.terminal_hist.setdefault(k, []).append(abs(v))
-        at_height = self.down_ref <= target_down + 1e-9 and all(
-            abs(float(p[2]) - target_down) < 0.3 for p in (pa, pb)
+        self._notes()
+        self._send_pair(*out_t.setpoints)
+        out_t.drawn.scalars["horizon_s"] = max(
+            self.horizons.get("A", 0.0), self.horizons.get("B", 0.0)
         )
-        dec = self.tgate.step(t, verdict, height, at_height)
-        if dec.event:
-            self._event(dec.event, dec.level)
-        if dec.phase == GIVE_UP:
-            raise _GateHold(self.tgate.give_up_reason)
-        if dec.phase == DESCEND:
-            self.down_ref = min(
-                deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt
-            )
-            v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
-        else:  # waiting at, or climbing back to, the mission height
-            self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
-            v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
-        r = gs.r
-        theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
-        self._rr_extra = {
-            "height_m": height,
-            "attempt": float(len(self.tgate.attempts)),
-            "descending": float(dec.phase == DESCEND),
-            "v_rel_mps": gs.v_rel,
-        }
-        self._record_rerun(
-            t,
-            pa,
-            pb,
-            pp,
-            p_u,
-            math.nan,
-            math.nan,
-            tc.S_xi,
-            r,
-            theta,
-            math.nan,
-            tc.e_xi,
-            tc.a_u,
-            tc.a_a,
-            tc.a_b,
-        )
-        self.terminal_info["max_range_m"] = max(self.terminal_info.get("max_range_m", 0.0), r)
-        self._check_contact(t, deck)
+        self._draw(t, out_t.drawn)
+        self._check_contact(t, float(m.pp[2]))
 
     def _check_contact(self, t: float, deck: float) -> None:
         """Contact with the deck, judged on what the vehicles measured at contact: their
         raw samples (not predictions) against the platform at the same instant."""
         assert self._raw is not None
         pa, va, pb, vb = self._raw
-        height = min(deck - float(pa[2]), deck - float(pb[2]))
         on_ground = all(link.landed_state == ON_GROUND for link in self.links)
-        if not (on_ground or height < 0.02):
+        if not (on_ground or min(deck - float(pa[2]), deck - float(pb[2])) < 0.05):
             return
-        case = self.case
-        sig = case.link.sigma
-        p_u = (1.0 - sig) * ned_to_paper(pa) + sig * ned_to_paper(pb)
-        v_u = (1.0 - sig) * ned_to_paper(va) + sig * ned_to_paper(vb)
         if self._platform_msg is not None:
             # the platform's message predicted (or taken back) to the samples' instant
             tau = self.horizons.get("platform", 0.0) - 0.5 * (
@@ -1054,176 +790,50 @@ class Mission:
             )
             mp, mv, ma = self._platform_msg
             if tau >= 0.0:
-                ppc, pvc, _ = predict_platform(mp, mv, ma, tau)
+                ppc, pvc, pac = predict_platform(mp, mv, ma, tau)
             else:
                 ppc, pvc = predict(mp, mv, ma, tau)
+                pac = ma
         else:
-            st = self.feed.latest
-            assert st is not None and self.frame is not None
-            ppc, pvc = self.frame.from_local(st.origin, st.pos_ned), st.vel_ned
-        xp, xvp = ned_to_paper(ppc), ned_to_paper(pvc)
-        r = float(np.hypot(*(xp - p_u)))
-        v_rel = float(np.hypot(*(xvp - v_u)))
-        td = judge_touchdown(v_rel, r, case.sim.soft_speed, TOUCHDOWN_TOL_M)
+            ppc, pvc, pac = np.zeros(3), np.zeros(3), np.zeros(3)
+        raw = Formation.measured(Measured(pa, va, pb, vb, ppc, pvc, pac), self.case.link.sigma)
+        td = contact(
+            self.case, raw, deck, (float(pa[2]), float(pb[2])), on_ground,
+            len(self.tgate.attempts), t,
+        )  # fmt: skip
+        if td is None:
+            return
+        self.touchdown = td
         self.tgate.contact(t)
-        xi = math.atan2(pa[1] - pb[1], pa[0] - pb[0])  # NED: atan2(E, N) = paper xi
-        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
-        length = float(np.hypot(*(pa[:2] - pb[:2])))
-        self.touchdown = {
-            "t_s": t,
-            "v_rel_mps": v_rel,
-            "range_m": r,
-            "link_error_deg": link_err,
-            "link_length_m": length,
-            "soft": td.soft,
-            "reason": td.reason,
-            "attempt": len(self.tgate.attempts),
-        }
         self.terminal_info.update(
             touchdown_t_s=t,
-            touchdown_range_m=r,
-            touchdown_v_rel_mps=v_rel,
-            touchdown_link_error_deg=link_err,
-            touchdown_link_length_m=length,
+            touchdown_range_m=td["range_m"],
+            touchdown_v_rel_mps=td["v_rel_mps"],
+            touchdown_link_error_deg=td["link_error_deg"],
+            touchdown_link_length_m=td["link_length_m"],
         )
-        ok = r < TOUCHDOWN_TOL_M
-        self.gate.setdefault("checks", {})["touchdown_range"] = ok
-        self.gate.setdefault("checks", {})["touchdown_soft"] = td.soft
-        self.gate["delivered"] = bool(self.gate.get("delivered")) and ok and td.soft
-        if td.soft:
-            self._goto(
-                "LAND",
-                f"on the deck (range {r:.3f} m, v_rel {v_rel:.3f} m/s, height "
-                f"{height:.2f} m): disarming",
-            )
+        checks = self.gate.setdefault("checks", {})
+        checks["touchdown_range"], checks["touchdown_soft"] = td["on_deck"], td["soft"]
+        self.gate["delivered"] = bool(self.gate.get("delivered")) and td["on_deck"] and td["soft"]
+        words = (
+            f"range {td['range_m']:.3f} m, v_rel {td['v_rel_mps']:.3f} m/s at contact, "
+            f"height {td['height_m']:.2f} m"
+        )
+        if td["soft"]:
+            self._goto(st.LAND, "on_deck", f"on the deck ({words}): disarming")
         else:
-            self._event(td.reason, "ERROR")
-            self._goto("LAND", f"on the deck HARD ({td.reason}): disarming")
+            self._event(td["reason"], "ERROR")
+            self._goto(st.LAND, "on_deck", f"on the deck HARD ({td['reason']}; {words}): disarming")
         self._land_started = self.now_s()
-
-    def _deliver(
-        self,
-        t: float,
-        meas: tuple[np.ndarray, ...],
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        guid: dict[str, float],
-    ) -> None:
-        """The terminal gate: judge the delivery (measured states; LOS from the guidance)."""
-        case, cfg = self.case, self.cfg
-        xa, _xva, xb, _xvb, p_u, v_u = meas
-        r, theta, r_dot, _ = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-        v_rel = float(np.hypot(*(xvp - v_u)))
-        ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(xvp[1], xvp[0])
-        # landing angle of the guided formation (in track/reference mode the reference the
-        # vehicles track; at ~0.1 m/s a measured heading is the autopilot's tracking noise)
-        g_vu = guid["v_u"]
-        angle_err = math.degrees(float(wrap(math.atan2(g_vu[1], g_vu[0]) - ref_dir)))
-        heading_err = math.degrees(float(wrap(math.atan2(v_u[1], v_u[0]) - ref_dir)))
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
-        los_err = math.degrees(guid["rho"]) if case.kind == "stationary" else None
-        checks = {
-            "soft": v_rel < case.sim.soft_speed,
-            "landing_angle": abs(angle_err) < ANGLE_TOL_DEG,
-            "link": abs(link_err) < ANGLE_TOL_DEG,
-            "los": los_err is None or abs(los_err) < cfg.los_terminal_deg,
-        }
-        self.gate = {
-            "t_s": t,
-            "r_m": r,
-            "v_rel_mps": v_rel,
-            "touchdown_speed_mps": -r_dot,
-            "los_error_deg": los_err,
-            "los_error_measured_deg": math.degrees(float(wrap(theta - case.theta_d)))
-            if case.kind == "stationary"
-            else None,
-            "landing_angle_error_deg": angle_err,
-            "heading_error_measured_deg": heading_err,
-            "tracking_error_m": self.reference.tracking_error(xa, xb)
-            if self.reference is not None
-            else None,
-            "link_error_deg": link_err,
-            "guidance_r_m": guid["r"],
-            "checks": checks,
-            "delivered": all(checks.values()),
-        }
-        self._approach = (angle_err, los_err)
-        bad = [k for k, ok in checks.items() if not ok]
-        self._goto(
-            "TERMINAL",
-            f"delivered at t = {t:.2f} s: r = {r:.4f} m, v_rel = {v_rel:.3f} m/s, "
-            f"angle error {angle_err:.2f} deg, link error {link_err:.2f} deg"
-            + (f" (outside tolerance: {', '.join(bad)}; the gate holds the descent)" if bad else "")
-            + "; tracking the platform at the mission height",
-        )
-        if cfg.end == "hold":
-            raise _EndHold("delivered; holding as asked")
-
-    def _command(
-        self,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        a_u: np.ndarray,
-        alpha: float,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-        down: float,
-        v_down: float,
-    ) -> None:
-        assert self.frame is not None
-        f = self.frame
-        # the last word on limits before anything is sent: no UAV beyond a_max, U and the
-        # link inside their envelope (the guidance's speed limiter can ask more than a_max
-        # when a real vehicle's measured speed is already above the limit)
-        env, a_max = self.guidance.plan.envelope, self.case.limits.a_max
-        a_u, c_u = _clamp(a_u, env.a_u_max)
-        alpha_c = float(np.clip(alpha, -env.alpha_max, env.alpha_max))
-        a_a, c_a = _clamp(a_a, a_max)
-        a_b, c_b = _clamp(a_b, a_max)
-        if c_u or c_a or c_b or alpha_c != alpha:
-            self.terminal_info["clamped_cycles"] = self.terminal_info.get("clamped_cycles", 0) + 1
-        alpha = alpha_c
-        if self.cfg.setpoint_mode == "accel":
-            self._send_pair(
-                sp.accel_with_altitude(f, self.a.origin, a_a, down),
-                sp.accel_with_altitude(f, self.b.origin, a_b, down),
-            )
-            return
-        ref = self._reference(xa, xva, xb, xvb)
-        ref.advance(a_u, alpha, self._cycle_dt)
-        ra, rb = ref.uavs(a_u, alpha)
-        self._send_pair(
-            sp.track(f, self.a.origin, ra.pos, ra.vel, ra.acc, down, v_down),
-            sp.track(f, self.b.origin, rb.pos, rb.vel, rb.acc, down, v_down),
-        )
-
-    def _reference(
-        self, xa: np.ndarray, xva: np.ndarray, xb: np.ndarray, xvb: np.ndarray
-    ) -> FormationReference:
-        """The formation reference, anchored (again) at the measured UAVs when off."""
-        ref, case = self.reference, self.case
-        if ref is not None and ref.tracking_error(xa, xb) <= self.cfg.reanchor_m:
-            return ref
-        if ref is not None:
-            err = ref.tracking_error(xa, xb)
-            self.terminal_info["reanchors"] = self.terminal_info.get("reanchors", 0) + 1
-            self._event(f"track reference re-anchored (tracking error {err:.2f} m)", "WARN")
-        self.reference = FormationReference.from_uavs(
-            xa, xva, xb, xvb, case.link.L, case.link.sigma
-        )
-        return self.reference
 
     def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
         if all(not link.armed for link in self.links):
-            self._goto("DONE", "both disarmed on the deck")
+            self._goto(st.DONE, "disarmed", "both disarmed on the deck")
             return
         assert self.frame is not None
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
+                target = press_target(p, float(pp[2]))
                 link.send_setpoint(
                     sp.position(self.frame, link.origin, target), link.last_t_boot_ms
                 )
@@ -1234,114 +844,13 @@ class Mission:
 
     # ------------------------------------------------------------------ recording
 
-    def _record_guidance(
-        self,
-        t: float,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        p_u: np.ndarray,
-        v_u: np.ndarray,
-        d: Any,
-    ) -> None:
-        row = {
-            "t": t,
-            "x_u": p_u[0],
-            "y_u": p_u[1],
-            "vx_u": v_u[0],
-            "vy_u": v_u[1],
-            "x_a": xa[0],
-            "y_a": xa[1],
-            "vx_a": xva[0],
-            "vy_a": xva[1],
-            "x_b": xb[0],
-            "y_b": xb[1],
-            "vx_b": xvb[0],
-            "vy_b": xvb[1],
-            "x_p": xp[0],
-            "y_p": xp[1],
-            "vx_p": xvp[0],
-            "vy_p": xvp[1],
-            "link_m": float(np.hypot(*(xa - xb))),
-        }
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        dv = xva - xvb
-        row["xi"] = xi
-        row["omega"] = (math.cos(xi) * dv[1] - math.sin(xi) * dv[0]) / max(row["link_m"], 1e-9)
-        for k in (
-            "r",
-            "theta",
-            "r_dot",
-            "theta_dot",
-            "rho",
-            "S1",
-            "S_los",
-            "S_xi",
-            "e_xi",
-            "a_ux",
-            "a_uy",
-            "a_ux_cmd",
-            "a_uy_cmd",
-            "alpha",
-            "lim_radial",
-            "lim_tangential",
-            "lim_speed",
-            "lim_alpha",
-            "lim_omega",
-        ):
-            row[k] = float(getattr(d, k))
-        row["a_ax"], row["a_ay"] = float(d.a_a[0]), float(d.a_a[1])
-        row["a_bx"], row["a_by"] = float(d.a_b[0]), float(d.a_b[1])
-        for k, v in row.items():
-            self.series.setdefault(k, []).append(float(v))
-
-    def _record_rerun(
-        self,
-        t: float,
-        pa: np.ndarray,
-        pb: np.ndarray,
-        pp: np.ndarray,
-        p_u: np.ndarray,
-        s1: float,
-        s_los: float,
-        s_xi: float,
-        r: float,
-        theta: float,
-        rho: float,
-        e_xi: float,
-        a_u: np.ndarray,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-    ) -> None:
-        if self.rec is None:
-            return
-        u3 = np.array([p_u[0], p_u[1], 0.5 * (pa[2] + pb[2])])
-        length = float(np.hypot(*(pa[:2] - pb[:2])))
-        self.rec.cycle(
-            t,
-            {"A": pa, "B": pb, "U": u3, "P": pp},
-            {
-                "S1": float(s1),
-                "S_los": float(s_los),
-                "S_xi": float(s_xi),
-                "r": r,
-                "theta_deg": math.degrees(theta),
-                "rho_deg": math.degrees(float(rho)),
-                "e_xi_deg": math.degrees(float(e_xi)),
-                "link_error_m": length - self.case.link.L,
-                "alt_m": -float(u3[2]),
-                "horizon_s": max(self.horizons.get("A", 0.0), self.horizons.get("B", 0.0)),
-                **self._rr_extra,
-            },
-            {"a_U": a_u, "a_A": a_a, "a_B": a_b},
-        )
+    def _draw(self, t: float, drawn: Any) -> None:
+        if self.rec is not None:
+            self.rec.cycle(t, drawn.positions, drawn.scalars, drawn.vectors)
 
     # ------------------------------------------------------------------ hold and finish
 
-    def _hold(self, reason: str, fault: bool = True) -> None:
+    def _hold(self, reason: str, fault: bool = True, condition: str | None = None) -> None:
         """Zero-velocity setpoints now, then Hold; confirmed from the heartbeat."""
         armed_before = any(link.armed for link in self.links)
         t_detect = self.now_s()
@@ -1356,9 +865,9 @@ class Mission:
             "hold_sent_s": self.now_s(),
         }
         was = self.state
-        self._goto("HOLD", reason)
-        if not armed_before and was in ("CONNECT", "PREFLIGHT"):
-            self.state = "ABORTED"
+        self._goto(st.HOLD, condition or ("safety_trigger" if fault else "end_hold"), reason)
+        if not armed_before and was in (st.CONNECT, st.PREFLIGHT):
+            self._goto(st.ABORTED, "fault", "nothing armed, nothing to hold")
             return
         self.standing = (sp.hold, sp.hold)
         confirmed = {link.name: False for link in self.links}
@@ -1389,7 +898,8 @@ class Mission:
             ),
             "WARN",
         )
-        self.state = "HOLD" if not fault else "ABORTED"
+        if fault:
+            self._goto(st.ABORTED, "fault", "held after a fault")
 
     def _finish(self, reason: str, delivered: bool) -> dict[str, Any]:
         from bridge.outputs import write_json, write_series
@@ -1397,11 +907,10 @@ class Mission:
 
         series = {k: np.asarray(v) for k, v in self.series.items()}
         td = self.touchdown
-        outcome = (
-            ("landed" if td["soft"] else "landed hard")
-            if td is not None
-            else ("aborted" if self.safety else "incomplete")
-        )
+        if td is not None:
+            outcome = "landed" if td["soft"] else "landed hard"
+        else:
+            outcome = "aborted" if self.safety else "incomplete"
         summary = summarize(self.case, series, td is not None, outcome, self.cfg.dt)
         if self.gate:
             summary.update(
@@ -1470,6 +979,12 @@ class Mission:
         return summary
 
 
+def _raise(reason: str | None) -> None:
+    """A safety trigger's verdict: raise SafetyStop with its reason, if it has one."""
+    if reason is not None:
+        raise SafetyStop(reason)
+
+
 def _why(link: AutopilotLink) -> str:
     """The signing refusals behind a link failure, when there are any."""
     c = link.signing_counts()
@@ -1480,24 +995,6 @@ def _why(link: AutopilotLink) -> str:
     if problem is None and refused == 0:
         return ""
     return f" [signing: {problem or ''}{'; ' if problem else ''}{refused} frame(s) refused: {c}]"
-
-
-class _EndHold(SafetyStop):
-    """Not a fault: the mission ends in Hold because the user asked."""
-
-
-class _GateHold(_EndHold):
-    """The terminal gate gave up (attempts or time budget): a commanded hold away from
-    the deck, with the reason; not delivered."""
-
-
-def _clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
-    """`a` scaled into the norm `limit`; and whether it had to be."""
-    a = np.asarray(a, dtype=float)
-    n = float(np.hypot(a[0], a[1]))
-    if n <= limit:
-        return a, False
-    return a * (limit / n), True
 
 
 def _timing_stats(timing: dict[str, list[float]]) -> dict[str, Any]:

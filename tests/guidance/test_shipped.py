@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from guidance import shipped
-from guidance.montecarlo import load_montecarlo_spec
 from guidance.scenarios import ScenarioError, load_scenario
+from studies.montecarlo import load_montecarlo_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = {p.stem for p in (ROOT / "scenarios").glob("*.toml")}
