@@ -28,11 +28,11 @@ def _when_near(action):
     return inject
 
 
-def _fly(tmp_path, **kw):
-    """M1 from the air (ideal response); the world steps on after 20 ms of wall time
+def _fly(tmp_path, stall_s: float = 0.25, **kw):
+    """M1 from the air (ideal response); the world steps on after `stall_s` of wall time
     without both setpoints (a vehicle whose telemetry is lost must not freeze it)."""
     case = case_of(MANEUVERING, "M1")
-    return fly_in_process(case, tmp_path, end="land", lockstep_timeout_s=0.02, **kw)
+    return fly_in_process(case, tmp_path, end="land", lockstep_timeout_s=stall_s, **kw)
 
 
 def _never_hard(fl) -> dict:
@@ -63,7 +63,7 @@ def _events(s, part: str) -> list[str]:
 
 @pytest.mark.slow
 def test_telemetry_loss_near_the_deck_goes_around_then_holds(tmp_path) -> None:
-    fl = _fly(tmp_path, inject=_when_near(lambda e: e.set_telemetry(1, False)))
+    fl = _fly(tmp_path, 0.05, inject=_when_near(lambda e: e.set_telemetry(1, False)))
     s = _never_hard(fl)
     # the gate's freshness bound (0.2 s) abandons the descent if a cycle sees B's state
     # between 0.2 and 0.3 s old (a go-around), else the safety timeout (0.3 s) holds at

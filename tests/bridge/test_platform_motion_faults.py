@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from bridge.platform_sim import (
+from sim_autopilot.platform_sim import (
     BRAKE_MPS2,
     SWERVE_MPS2,
     SWERVE_S,
