@@ -83,6 +83,23 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="range at which the delivery is made [m] (default: scenario r_land)",
     )
+    p.add_argument(
+        "--max-attempts",
+        type=int,
+        default=3,
+        help="terminal descents tried (a failed gate check -> go-around) before a hold",
+    )
+    p.add_argument(
+        "--gate-budget",
+        type=float,
+        default=90.0,
+        help="time from the delivery after which the gate gives up and holds [s]",
+    )
+    p.add_argument(
+        "--no-latency-compensation",
+        action="store_true",
+        help="use states as received (no TIMESYNC ages, no prediction to the setpoint)",
+    )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
     p.add_argument(
         "--set-failsafe-hold",
@@ -164,6 +181,9 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "link_tolerance_m": args.link_tolerance,
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
+        "max_attempts": args.max_attempts,
+        "gate_budget_s": args.gate_budget,
+        "latency_compensation": not args.no_latency_compensation,
         "set_failsafe_hold": args.set_failsafe_hold,
     }
     kw.update(over)

@@ -58,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--sweep-fast", action="store_true", help="only the 2-cell fast grid")
     w.add_argument("--sweep-out", default="runs/sweep", help="output directory")
     w.add_argument("--jobs", type=int, default=2, help="missions flown at once (default 2)")
+    w.add_argument("--seeds", type=int, default=1,
+                   help="seeds per cell: --seed, --seed+1, ... (default 1; the multi-seed "
+                   "table with delivery rates and Wilson intervals is cells.md)")  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -317,6 +320,9 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
     if args.seed < 0:
         print(f"tandem netem: --seed: must be >= 0, got {args.seed}", file=sys.stderr)
         return 2
+    if args.seeds < 1:
+        print(f"tandem netem: --seeds: must be >= 1, got {args.seeds}", file=sys.stderr)
+        return 2
     out = Path(args.sweep_out)
     cells = grid(fast=args.sweep_fast)
     t0 = time.monotonic()
@@ -326,12 +332,15 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
               f"dup/reorder {'on' if row['dup_reorder'] else 'off'}: {row['result']} "
               f"({row.get('reason', '')}) {row.get('wall_s', '-')} s", flush=True)  # fmt: skip
 
-    rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show)
+    seeds = range(args.seed, args.seed + args.seeds)
+    rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show, seeds=seeds)
     wall = time.monotonic() - t0
     meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
+            "seeds": list(seeds),
             "jobs": args.jobs}  # fmt: skip
     paths = write_reports(rows, out, meta)
     print(paths["md"].read_text())
+    print(paths["cells"].read_text())
     print(f"DONE sweep of {len(rows)} runs in {wall:.0f} s wall ({args.jobs} jobs): "
           + ", ".join(str(p) for p in paths.values()))  # fmt: skip
     return 0 if all(r["result"] != "failed" for r in rows) else 1

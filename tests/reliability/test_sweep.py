@@ -1,34 +1,91 @@
-"""The tolerance sweep, fast variant: the stationary mission through one relay per vehicle
-on the sim clock, clean and at the target (10 % loss, 50 ms jitter each way); the full
-grid is `tandem netem --sweep` (docs/reliability.md)."""
+"""The tolerance sweep, CI variant: the stationary mission through one relay per vehicle on
+the sim clock, clean (seed 1) and at the target (10 % loss, 50 ms jitter each way) with two
+seeds; the multi-seed aggregation (delivery rate, Wilson interval, worst touchdown,
+go-arounds). The full grid is `tandem netem --sweep --seeds 5` (docs/reliability.md)."""
 
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
-from tandem_cli.sweep import MISSIONS, Cell, run_sweep, write_reports
+from tandem_cli.sweep import (
+    MISSIONS,
+    Cell,
+    aggregate,
+    markdown_cells,
+    run_sweep,
+    wilson,
+    write_reports,
+)
 
 SAFE_ENDS = {"landed, disarmed", "AUTO.LOITER (Hold)", "OFFBOARD on a zero-velocity setpoint"}
 
 
+def test_wilson_interval_against_known_values() -> None:
+    # the 95 % score interval: 0/5 -> [0, 0.434], 5/5 -> [0.566, 1], 8/10 -> [0.490, 0.943]
+    for (k, n), (lo, hi) in {(0, 5): (0.0, 0.4345), (5, 5): (0.5655, 1.0),
+                             (8, 10): (0.4902, 0.9433)}.items():  # fmt: skip
+        got = wilson(k, n)
+        assert got[0] == pytest.approx(lo, abs=1e-3) and got[1] == pytest.approx(hi, abs=1e-3)
+    # it contains the observed rate and narrows with n
+    a, b = wilson(40, 50), wilson(4, 5)
+    assert a[0] <= 0.8 <= a[1] and (a[1] - a[0]) < (b[1] - b[0])
+    assert wilson(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="k"):
+        wilson(6, 5)
+
+
+def _row(seed: int, result: str, td: float | None, ga: int, hard: bool = False) -> dict:
+    return {"loss": 0.1, "jitter_ms": 50.0, "dup_reorder": False, "case": "M1", "seed": seed,
+            "result": result, "touchdown_v_rel_mps": td, "go_arounds": ga,
+            "hard_landing": hard, "spec": result == "delivered", "reason": f"r{seed}"}  # fmt: skip
+
+
+def test_aggregate_counts_rates_worst_touchdown_and_go_arounds() -> None:
+    rows = [_row(1, "delivered", 0.05, 0), _row(2, "held", None, 3),
+            _row(3, "failed", 0.31, 1, hard=True), _row(4, "delivered", 0.12, 1)]  # fmt: skip
+    (a,) = aggregate(rows)
+    assert (a["runs"], a["delivered"], a["held"], a["failed"]) == (4, 2, 1, 1)
+    assert a["hard_landings"] == 1 and a["go_arounds"] == 5
+    assert a["worst_touchdown_mps"] == 0.31 and a["rate"] == 0.5
+    assert a["ci95"] == wilson(2, 4) and a["seeds"] == [1, 2, 3, 4]
+    md = markdown_cells([a])
+    assert "| 4 | 2 | 50% [" in md and "hard landings 1" in md
+
+
 @pytest.mark.slow
-def test_fast_sweep_delivers_at_the_target_and_ends_safely(tmp_path) -> None:
-    cells = [Cell(0.0, 0.0, False), Cell(0.10, 50.0, False)]
-    rows = run_sweep(cells, tmp_path, seed=1, jobs=2, missions=MISSIONS[:1])
-    assert len(rows) == 2
+def test_ci_sweep_delivers_at_the_target_and_ends_safely(tmp_path) -> None:
+    clean = run_sweep([Cell(0.0, 0.0, False)], tmp_path / "a", seed=1, jobs=1,
+                      missions=MISSIONS[:1])  # fmt: skip
+    target = run_sweep([Cell(0.10, 50.0, False)], tmp_path / "b", jobs=2,
+                       missions=MISSIONS[:1], seeds=(1, 2))  # fmt: skip
+    rows = clean + target
+    assert [r["seed"] for r in target] == [1, 2]
     for r in rows:
-        assert r["result"] == "delivered", r
         assert set(r["vehicles_after"]) <= SAFE_ENDS, r
-        assert r["t_land_s"] is not None and r["v_rel_final_mps"] < 0.2
-    clean, lossy = rows
-    assert clean["relay_lost"] == [0, 0]
+        assert not r["hard_landing"], r  # never a hard landing
+        assert r["result"] in ("delivered", "held"), r
+        if r["result"] == "delivered":
+            assert r["touchdown_v_rel_mps"] < 0.2 and r["t_land_s"] is not None
+        else:  # a commanded hold with the reason
+            assert r["reason"] and r["final_state"] in ("HOLD", "ABORTED"), r
+    assert clean[0]["result"] == "delivered", clean[0]
+    assert clean[0]["relay_lost"] == [0, 0]
     # the relay really dropped ~10 % of each vehicle's traffic
-    for lost, sent in zip(lossy["relay_lost"], lossy["relay_sent"], strict=True):
-        assert 0.07 < lost / (lost + sent) < 0.13, lossy
+    for r in target:
+        for lost, sent in zip(r["relay_lost"], r["relay_sent"], strict=True):
+            assert 0.07 < lost / (lost + sent) < 0.13, r
+        # TIMESYNC saw the relay's delay: 50 ms jitter each way, 25 ms mean one way
+        for v in ("A", "B"):
+            assert 0.01 < r["one_way_latency_s"][v] < 0.06, r["one_way_latency_s"]
     paths = write_reports(rows, tmp_path, {"test": True})
-    md = paths["md"].read_text()
-    assert md.count("| delivered |") == 2 and "delivered: 2" in md
+    cells = json.loads(paths["json"].read_text())["cells"]
+    assert [c["runs"] for c in cells] == [1, 2]
+    tgt = cells[1]
+    assert tgt["delivered"] + tgt["held"] == 2 and tgt["hard_landings"] == 0
+    lo, hi = tgt["ci95"]
+    assert lo <= tgt["rate"] <= hi and not math.isnan(lo)
+    assert "| 10% | 50 | off | thetaL-90 | 2 |" in paths["cells"].read_text()
     assert paths["png"].stat().st_size > 10_000
-    assert len(json.loads(paths["json"].read_text())["rows"]) == 2

@@ -134,6 +134,14 @@ CASES: list[tuple[str, list[str], tuple[str, ...], str]] = [
     ),
     ("fly-t-max", ["fly", "--t-max", "0"], ("t_max_s: must be finite and > 0",), ""),
     (
+        "fly-max-attempts",
+        ["fly", "--max-attempts", "0"],
+        ("max_attempts: must be an integer >= 1 (got 0)",),
+        "",
+    ),
+    ("fly-gate-budget", ["fly", "--gate-budget", "-1"], ("gate_budget_s: must be finite",), ""),
+    ("netem-seeds", ["netem", "--sweep", "--seeds", "0"], ("--seeds: must be >= 1",), ""),
+    (
         "fly-platform-speed",
         ["fly", "--platform-max-speed", "0"],
         ("platform_max_speed_mps: must be finite and > 0",),
