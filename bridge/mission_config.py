@@ -54,7 +54,7 @@ class MissionConfig:
     # check -> go around (climb to altitude_m over the platform) and retry; after
     # max_attempts or gate_budget_s a commanded hold away from the deck
     max_attempts: int = 3
-    gate_budget_s: float = 90.0
+    gate_budget_s: float = 45.0
     gate_r_m: float = 0.1  # range under which a descent may start (SPEC touchdown range)
     gate_abort_r_m: float = 0.25  # range beyond which a descent is abandoned
     gate_fresh_s: float = 0.2  # every state younger than this during the descent

@@ -205,7 +205,8 @@ def gated_step(
     never bring the measured range under the gate's) and the link's on the guided link
     (the measured angle in that loop amplifies its limit cycle beyond 5 deg)."""
     cfg = cycle.cfg
-    if gate.attempts:  # the approach is judged at the first entry only
+    first = not gate.attempts
+    if not first:  # the approach is judged at the first entry only
         approach = (None, None)
     gs = gate_state(cycle.case, f, g, ages, approach)
     verdict = evaluate(gs, lim, descent=gate.phase == DESCEND)
@@ -214,7 +215,8 @@ def gated_step(
     at_height = down_ref <= target_down + 1e-9 and all(
         abs(float(p[2]) - target_down) < 0.3 for p in (m.pa, m.pb)
     )
-    dec = gate.step(t, verdict, height, at_height)
+    final = frozenset({"landing_angle", "los"}) if first and gs.stationary else frozenset()
+    dec = gate.step(t, verdict, height, at_height, final)
     if dec.phase == DESCEND:
         down_ref, v_down = descend(down_ref, deck, cfg.descent_mps, dt)
     else:  # waiting at, or climbing back to, the mission height

@@ -195,7 +195,7 @@ class TerminalGate:
     """The go-around and retry logic (module docstring). Times in s on any one clock."""
 
     max_attempts: int = 3
-    budget_s: float = 90.0
+    budget_s: float = 45.0
     phase: str = ALIGN
     attempts: list[Attempt] = field(default_factory=list)
     t_first_s: float | None = None
@@ -212,17 +212,30 @@ class TerminalGate:
         return sum(a.result == "abandoned" for a in self.attempts)
 
     def step(
-        self, t_s: float, verdict: Verdict, height_m: float, at_mission_height: bool
+        self,
+        t_s: float,
+        verdict: Verdict,
+        height_m: float,
+        at_mission_height: bool,
+        final: frozenset[str] = frozenset(),
     ) -> Decision:
         """One cycle. `verdict`: the entry verdict in ALIGN, the descent verdict in
         DESCEND (the caller evaluates the one for the current phase); `height_m`: the
-        formation's height above the deck."""
+        formation's height above the deck; `final`: checks no waiting can change (a
+        stationary platform's approach angles, judged once): failing one in ALIGN gives
+        up at once rather than at the end of the budget."""
         if self.t_first_s is None:
             self.t_first_s = t_s
         spent = t_s - self.t_first_s
         if self.phase in (CONTACT, GIVE_UP):
             return Decision(self.phase)
         if self.phase == ALIGN:
+            fixed = [k for k in verdict.failed if k in final]
+            if fixed:
+                return self._give_up(
+                    f"gate: {', '.join(fixed)} outside tolerance, which no retry can change "
+                    f"({'; '.join(verdict.detail[k] for k in fixed)})"
+                )
             if spent > self.budget_s:
                 return self._give_up(
                     f"gate: not cleared for descent within the {self.budget_s:g} s budget"

@@ -92,7 +92,7 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gate-budget",
         type=float,
-        default=90.0,
+        default=45.0,
         help="time from the delivery after which the gate gives up and holds [s]",
     )
     p.add_argument(

@@ -136,6 +136,14 @@ def test_budget_ends_waiting_and_descending() -> None:
     assert g.step(11.0, OK, 5.0, True).phase == GIVE_UP
 
 
+def test_a_final_check_gives_up_at_once() -> None:
+    g = TerminalGate(max_attempts=3, budget_s=100.0)
+    angle = Verdict({"landing_angle": False, "soft": True}, {"landing_angle": "angle 1.3"})
+    assert g.step(0.0, BAD, 5.0, True, frozenset({"landing_angle"})).phase == ALIGN
+    d = g.step(0.1, angle, 5.0, True, frozenset({"landing_angle"}))
+    assert d.phase == GIVE_UP and "no retry" in g.give_up_reason and "1.3" in g.give_up_reason
+
+
 def test_touchdown_above_the_soft_limit_is_hard() -> None:
     assert judge_touchdown(0.19, 0.05, 0.2, 0.1).soft
     hard = judge_touchdown(0.21, 0.05, 0.2, 0.1)
