@@ -29,6 +29,9 @@ moves on, so the seq and stamp rules are exercised). Through `PlatformFeed._on_s
 the feed's digest unchanged, an accepted one is independently plausible, and the feed's
 own catch-all (`dropped["internal"]`) stays 0. Memory is traced (tracemalloc) over the
 last `traced` cases of each run.
+
+Just over 500 lines: the telemetry and platform-message cases and their oracles of one
+fuzz target.
 """
 
 from __future__ import annotations

@@ -28,6 +28,9 @@ Two paths (`run_fuzz`):
   * UDP: the same datagrams to the running emulator's port, paced below the socket buffer;
     then: no error in the loop, state unchanged, telemetry kept its rate, a valid command
     is still answered.
+
+Over 500 lines because the frame builders, the mutation kinds and both oracles (in process
+and over UDP) of one fuzz target are read together.
 """
 
 from __future__ import annotations

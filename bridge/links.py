@@ -22,6 +22,10 @@ that is not a place, a non-finite parameter value) is dropped and counted per ty
 reason (`implausible`, in the summary's `rx_implausible`), never used: the telemetry goes
 stale (or a parameter unanswered) and the safety layer holds. `receive(data)` takes one
 datagram through the same path as `poll` (the fuzzer's entry point).
+
+Over 500 lines because one connection's verbs, telemetry parsing and parameter protocol
+share one socket, one parser and one signing state (MAVSDK's plugins over one connection
+core, here one class).
 """
 
 from __future__ import annotations

@@ -10,6 +10,9 @@ With signing (`mavwire.signing`), everything sent is signed, and each received f
 is checked before anything else looks at it: a refused frame is dropped silently, as PX4's
 parser drops it (no COMMAND_ACK, no state change, no proof of life, not taken as the peer
 address), and counted in `signing.counters`.
+
+Over 500 lines because it holds one handler per MAVLink message PX4 answers, all over the
+same socket, parser and stream state.
 """
 
 from __future__ import annotations

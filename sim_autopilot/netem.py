@@ -38,6 +38,10 @@ default (wall) clock, and anything the endpoints do on wall-clock timeouts (the 
 lockstep timeout and its repeated LOCAL_POSITION_NED, client retries): extra or missing
 traffic shifts the fates of later segments of that type. Pass `blackout_clock` (e.g. the
 emulator's sim time) to make blackouts follow sim time.
+
+Over 500 lines because the seeded link model (`LinkModel`: which frame meets which fate)
+and the relay that applies it on sockets (`Relay`) are one specification read together;
+the model is pure and tested alone (tests/reliability/test_netem_model.py).
 """
 
 from __future__ import annotations

@@ -50,6 +50,9 @@ boot (sim) time within about one stream period.
 Speed factor: ``speed_factor=F`` runs SIH and PX4 F times faster than real time
 (PX4_SIM_SPEED_FACTOR; PX4 scales its link-loss timeouts too); truth timestamps are sim
 time. Whether a client's control loop keeps up at F is for the client to check.
+
+Over 500 lines because one PX4 SITL instance's life (placement, start, readiness, ground
+truth, stop) is one process contract with PX4's own scripts.
 """
 
 from __future__ import annotations

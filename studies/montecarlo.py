@@ -33,6 +33,9 @@ the results are bit-identical for any ``workers``.
 Each run is built as a one-case scenario document and parsed by
 `guidance.scenarios.scenario_from_dict`, so `scenario_toml` of that document is a file
 `tandem sim` reruns exactly (failed runs are written that way).
+
+Over 500 lines because the spec schema, the seeded draws, the run loop and the summary of
+a study all follow one spec; the figures are in `studies.mc_figures`.
 """
 
 from __future__ import annotations

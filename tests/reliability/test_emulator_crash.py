@@ -88,7 +88,8 @@ def test_emulator_killed_in_flight_then_restarted(tmp_path: Path) -> None:
         assert oc.state in ("HOLD", "ABORTED"), (oc.state, oc.reason)
         m = re.match(r"([AB]): telemetry (\d+\.\d+) s old \(timeout 0\.3 s\)", oc.reason)
         assert m, oc.reason
-        assert TIMEOUT_S < float(m.group(2)) <= TIMEOUT_S + 0.15, oc.reason
+        # the reason rounds the age to 1 ms: 0.3004 s reads "0.300"
+        assert TIMEOUT_S <= float(m.group(2)) <= TIMEOUT_S + 0.15, oc.reason
         # the files are whole: every line parses, the summary names the reason
         summary = json.loads((first.out / "summary.json").read_text())
         assert summary["safety"]["reason"] == oc.reason
