@@ -7,6 +7,8 @@ the platform, disarm). Flies the paper's stationary case theta_L = -90 deg, then
 --moving the maneuvering case M1. Prints the landing report and the .rrd path of each;
 exits 1 unless every payload was delivered. Stops everything it started, also on Ctrl-C.
 `--signing-key FILE` signs both ways: the emulator gets the key with `--require-signing`.
+`--one-link` puts both emulated vehicles on one UDP port (as a MAVLink router shows them)
+and the bridge on one connection, routing by system id (`tandem fly --link`).
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
 are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
@@ -25,10 +27,11 @@ from bridge.cmd_fly import (
     fly,
     load_case,
     mission_config,
+    open_links,
     report,
     signing_from_args,
+    sysids_from_args,
 )
-from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.procs import free_port, start_emulator, start_platform
 from bridge.service import Outcome
@@ -44,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--response", default="px4", choices=("ideal", "lag", "px4"))
     p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
     p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
+    add_one_link_argument(p)
     p.add_argument(
         "--vehicle-param",
         action="append",
@@ -53,6 +57,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_mission_arguments(p)
     p.set_defaults(func=run, altitude=5.0)
+
+
+def add_one_link_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--one-link",
+        action="store_true",
+        help="both vehicles on one UDP port (router-like), the bridge on one connection",
+    )
 
 
 def fly_emulated(
@@ -71,11 +83,15 @@ def fly_emulated(
     key, require = signing_from_args(args)
     if key is not None:  # the emulator signs too and refuses what is not signed
         emulator_extra = (*emulator_extra, "--signing-key", args.signing_key, "--require-signing")
+    one_link = bool(getattr(args, "one_link", False))
+    sysids = sysids_from_args(args, one_link)
     pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
     # bind our sockets first: the emulator's first heartbeat must find them
-    links = (
-        AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
-        AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
+    links = open_links(
+        f"udpin:127.0.0.1:{pa}",
+        f"udpin:127.0.0.1:{pb}",
+        f"udpin:127.0.0.1:{pa}" if one_link else None,
+        sysids,
     )
     if args.vehicle_param is not None:
         params: tuple[str, ...] = tuple(args.vehicle_param)
@@ -96,6 +112,7 @@ def fly_emulated(
                 altitude_m=args.altitude,
                 params=params,
                 extra=emulator_extra,
+                one_link=one_link,
             )
         )
         return fly(
@@ -119,6 +136,7 @@ def fly_emulated(
 def run(args: argparse.Namespace) -> int:
     try:
         signing_from_args(args)
+        sysids_from_args(args, args.one_link)
         root = run_dir(args.out, args.force)
     except (OutputExistsError, ValueError) as exc:
         print(f"tandem demo: {exc}", file=sys.stderr)
@@ -132,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"\n### {case_name}: {args.response} vehicles, {args.coupling} payload, "
             f"{'real time' if args.realtime else 'lockstep'}, {args.setpoint_mode} setpoints"
+            + (", one link" if args.one_link else "")
         )
         try:
             outcome = fly_emulated(args, scenario, case_name, out)

@@ -6,9 +6,15 @@ process listening on tcp/127.0.0.1:7447 in peer mode (publishers connect to it; 
 --zenoh-connect for a router or a listening publisher). Writes runs/<id>/ (summary.json,
 telemetry.jsonl, series.npz, engagement.rrd) and prints the landing report.
 
+One connection for both vehicles (a telemetry radio, a MAVLink router's UDP endpoint):
+`--link URL --a-sysid 1 --b-sysid 2` (bridge/links.py `SharedLink`): frames are routed by
+source system, everything sent is addressed to its vehicle's id, and the mission refuses to
+start, naming what it heard, unless both ids are heard from one autopilot each.
+
 `--signing-key FILE` signs everything sent (MAVLink 2); `--require-signed-telemetry` also
 drops telemetry without a valid signature (counted in summary.json `signing`; the stale
-telemetry then ends in the normal safety hold). The key is never logged or recorded.
+telemetry then ends in the normal safety hold). `--a-signing-key`/`--b-signing-key` give a
+vehicle its own key (also on one link). Keys are never logged or recorded.
 
 `--zenoh-config FILE` (json5; e.g. docs/zenoh-security.md's TLS/ACL bridge block) replaces
 the endpoint options; it is refused if it turns scouting on or leaves loopback without
@@ -26,7 +32,7 @@ from typing import Any
 
 import zenoh
 
-from bridge.links import AutopilotLink
+from bridge.links import AutopilotLink, SharedLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, check_endpoints, open_session
 from bridge.recorder import Recorder
@@ -35,6 +41,7 @@ from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import Case, ScenarioError, load_scenario
 
 DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
+DEFAULT_A, DEFAULT_B = "udpin:127.0.0.1:14540", "udpin:127.0.0.1:14541"
 
 
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
@@ -99,6 +106,18 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --signing-key: drop (and count) telemetry without a valid signature",
     )
+    p.add_argument(
+        "--a-sysid",
+        type=int,
+        default=None,
+        help="vehicle A's MAVLink system id (one link: default 1; else any heard)",
+    )
+    p.add_argument(
+        "--b-sysid",
+        type=int,
+        default=None,
+        help="vehicle B's MAVLink system id (one link: default 2; else any heard)",
+    )
     p.add_argument("--out", help="output directory (default runs/<timestamp>)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--no-rrd", action="store_true", help="do not write engagement.rrd")
@@ -110,8 +129,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a scenario with two MAVLink autopilots")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO)
     p.add_argument("--case", default="thetaL-90")
-    p.add_argument("--a", default="udpin:127.0.0.1:14540", help="vehicle A (pymavlink URL)")
-    p.add_argument("--b", default="udpin:127.0.0.1:14541", help="vehicle B (pymavlink URL)")
+    p.add_argument("--a", default=None, help=f"vehicle A (pymavlink URL; default {DEFAULT_A})")
+    p.add_argument("--b", default=None, help=f"vehicle B (pymavlink URL; default {DEFAULT_B})")
+    p.add_argument(
+        "--link",
+        metavar="URL",
+        help="both vehicles on one connection (radio, router endpoint), told apart by "
+        "--a-sysid/--b-sysid; instead of --a/--b",
+    )
+    p.add_argument("--a-signing-key", metavar="FILE", help="vehicle A's own signing key")
+    p.add_argument("--b-signing-key", metavar="FILE", help="vehicle B's own signing key")
     p.add_argument("--platform-key", default=DEFAULT_KEY)
     p.add_argument("--zenoh-listen", action="append", default=None, metavar="ENDPOINT")
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
@@ -136,14 +163,70 @@ def signing_from_args(args: argparse.Namespace) -> tuple[bytes | None, bool]:
 
     path = getattr(args, "signing_key", None)
     require = bool(getattr(args, "require_signed_telemetry", False))
+    own = [getattr(args, f"{v}_signing_key", None) for v in "ab"]
     if path is None:
-        if require:
-            raise ValueError("--require-signed-telemetry: needs --signing-key FILE")
+        if require and None in own:
+            raise ValueError(
+                "--require-signed-telemetry: needs --signing-key FILE (or a key per vehicle)"
+            )
         return None, False
     try:
         return load_key(path), require
     except ValueError as exc:
         raise ValueError(f"--signing-key: {exc}") from None
+
+
+def sysids_from_args(args: argparse.Namespace, one_link: bool) -> tuple[int | None, int | None]:
+    """(A's, B's) system id: on one link both (default 1, 2) and distinct; ValueError names
+    the option."""
+    ids = [getattr(args, "a_sysid", None), getattr(args, "b_sysid", None)]
+    for name, v in zip(("--a-sysid", "--b-sysid"), ids, strict=True):
+        if v is not None and not 1 <= v <= 255:
+            raise ValueError(f"{name}: must be a MAVLink system id in [1, 255] (got {v})")
+    if one_link:
+        ids = [ids[0] if ids[0] is not None else 1, ids[1] if ids[1] is not None else 2]
+    if ids[0] is not None and ids[0] == ids[1]:
+        raise ValueError(
+            f"--b-sysid: must differ from --a-sysid (both {ids[0]}): two vehicles on one "
+            f"link are told apart by their system ids"
+        )
+    return ids[0], ids[1]
+
+
+def vehicle_keys(
+    args: argparse.Namespace, key: bytes | None
+) -> tuple[bytes | None, bytes | None] | None:
+    """Each vehicle's signing key (its own --a/--b-signing-key, else `key`); None: none."""
+    from sim_autopilot.signing import load_key
+
+    keys = []
+    for opt in ("a_signing_key", "b_signing_key"):
+        path = getattr(args, opt, None)
+        if path is None:
+            keys.append(key)
+            continue
+        try:
+            keys.append(load_key(path))
+        except ValueError as exc:
+            raise ValueError(f"--{opt.replace('_', '-')}: {exc}") from None
+    return None if keys == [None, None] else (keys[0], keys[1])
+
+
+def open_links(
+    url_a: str | None,
+    url_b: str | None,
+    link: str | None = None,
+    sysids: tuple[int | None, int | None] = (None, None),
+) -> tuple[AutopilotLink, AutopilotLink]:
+    """A's and B's links: on one connection (`link`, routed by system id) or one each."""
+    if link is not None:
+        shared = SharedLink(link)
+        a, b = sysids[0] or 1, sysids[1] or 2
+        return shared.vehicle("A", a), shared.vehicle("B", b)
+    return (
+        AutopilotLink(url_a or DEFAULT_A, "A", sysid=sysids[0]),
+        AutopilotLink(url_b or DEFAULT_B, "B", sysid=sysids[1]),
+    )
 
 
 def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> MissionConfig:
@@ -183,18 +266,19 @@ def fly(
     viewer: str | None = None,
     links: tuple[AutopilotLink, AutopilotLink] | None = None,
     log: Any = print,
-    signing_key: bytes | None = None,
+    signing_key: bytes | tuple[bytes | None, bytes | None] | None = None,
     require_signed: bool = False,
     zenoh_conf: zenoh.Config | None = None,
 ) -> Outcome:
     """Open the links, the Zenoh session and the recorder; run one mission; close all.
 
-    With `signing_key` both links sign all they send (link ids 0 and 1) and, with
-    `require_signed`, drop telemetry that is not validly signed."""
-    link_a, link_b = links or (AutopilotLink(url_a, "A"), AutopilotLink(url_b, "B"))
-    if signing_key is not None:
-        for i, link in enumerate((link_a, link_b)):
-            link.enable_signing(signing_key, require_signed, link_id=i)
+    With `signing_key` (one for both, or (A's, B's)) the links sign all they send (link
+    ids 0 and 1) and, with `require_signed`, drop telemetry that is not validly signed."""
+    link_a, link_b = links or open_links(url_a, url_b)
+    keys = signing_key if isinstance(signing_key, tuple) else (signing_key, signing_key)
+    for i, (link, k) in enumerate(zip((link_a, link_b), keys, strict=True)):
+        if k is not None:
+            link.enable_signing(k, require_signed, link_id=i)
     session = open_session(listen, connect, zenoh_conf)
     feed = PlatformFeed(session, key)
     clock = SimClock(session) if cfg.lockstep else None
@@ -270,6 +354,10 @@ def run(args: argparse.Namespace) -> int:
         case = load_case(args.scenario, args.case, args.law)
         cfg = mission_config(args, case)
         key, require = signing_from_args(args)
+        keys = vehicle_keys(args, key)
+        if args.link is not None and (args.a is not None or args.b is not None):
+            raise ValueError("--link: both vehicles are on it; give --link or --a/--b, not both")
+        sysids = sysids_from_args(args, args.link is not None)
         zconf = zenoh_config_from_args(
             args,
             {"--zenoh-listen": args.zenoh_listen, "--zenoh-connect": args.zenoh_connect},
@@ -280,10 +368,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"tandem fly: {exc}", file=sys.stderr)
         return 2
     listen = args.zenoh_listen if args.zenoh_listen is not None else ["tcp/127.0.0.1:7447"]
+    try:
+        links = open_links(args.a, args.b, args.link, sysids)
+    except (OSError, ValueError) as exc:
+        print(f"tandem fly: {'--link' if args.link else '--a/--b'}: {exc}", file=sys.stderr)
+        return 2
     outcome = fly(
         cfg,
-        args.a,
-        args.b,
+        args.a or DEFAULT_A,
+        args.b or DEFAULT_B,
         out,
         args.platform_key,
         listen,
@@ -291,7 +384,8 @@ def run(args: argparse.Namespace) -> int:
         rrd=not args.no_rrd,
         spawn=args.spawn,
         viewer=args.connect,
-        signing_key=key,
+        links=links,
+        signing_key=keys,
         require_signed=require,
         zenoh_conf=zconf,
     )

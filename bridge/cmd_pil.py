@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from bridge.cmd_demo import fly_emulated
+from bridge.cmd_demo import add_one_link_argument, fly_emulated
 from bridge.cmd_fly import add_mission_arguments, load_case, report
 from bridge.outputs import OutputExistsError, run_dir, write_json
 from guidance.flight_summary import flight_discrepancy
@@ -31,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--response", default="ideal", choices=("ideal", "lag", "px4"))
     p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
     p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
+    add_one_link_argument(p)
     p.add_argument("--vehicle-param", action="append", default=None, metavar="NAME=VALUE")
     p.add_argument("--no-figure", action="store_true")
     add_mission_arguments(p)

@@ -22,11 +22,22 @@ that is not a place, a non-finite parameter value) is dropped and counted per ty
 reason (`implausible`, in the summary's `rx_implausible`), never used: the telemetry goes
 stale (or a parameter unanswered) and the safety layer holds. `receive(data)` takes one
 datagram through the same path as `poll` (the fuzzer's entry point).
+
+One connection for both vehicles (`SharedLink`: a telemetry radio, or a MAVLink router's
+UDP endpoint): the shared connection is read once and every frame is routed by its source
+system to the `AutopilotLink` of that system (`SharedLink.vehicle(name, sysid)`); frames
+of other systems are counted, never used. Everything sent is addressed to the vehicle's
+own system id (commands, parameter requests, setpoints); our heartbeat is a broadcast.
+Each vehicle keeps its own signing (its own key and link id, installed on the shared
+encoder for each send) and checks its own frames. `discover` lists the autopilots heard
+and refuses a link where A's or B's id is missing or claimed by more than one autopilot.
+Bytes per message type, both directions, are counted in `traffic` (plain links too).
 """
 
 from __future__ import annotations
 
 import enum
+import errno
 import math
 import os
 import select
@@ -163,11 +174,28 @@ class AutopilotLink:
         source_system: int = 245,
         source_component: int = 191,
         on_message: Callable[[str, Any], None] | None = None,
+        shared: SharedLink | None = None,
+        sysid: int | None = None,
     ) -> None:
         self.url, self.name = url, name
-        self.conn = mavutil.mavlink_connection(
-            url, source_system=source_system, source_component=source_component, dialect="common"
-        )
+        self.shared = shared
+        self.expect_sysid = sysid  # None: the first autopilot heard (one vehicle per URL)
+        if shared is None:
+            self.conn = mavutil.mavlink_connection(
+                url,
+                source_system=source_system,
+                source_component=source_component,
+                dialect="common",
+            )
+            self.traffic = Traffic()
+            self.traffic.watch_sends(self.conn.mav)
+        else:
+            self.conn, self.traffic = shared.conn, shared.traffic
+        # pymavlink's signing state for what this vehicle is sent (swapped in on a shared
+        # encoder: each vehicle its own key and link id)
+        self._mav_signing: Any = self.conn.mav.signing
+        if shared is not None:
+            self._mav_signing = type(self.conn.mav.signing)()
         self.on_message = on_message
         self.sysid: int | None = None
         self.heartbeat: Heartbeat | None = None
@@ -197,7 +225,7 @@ class AutopilotLink:
         """Sign everything sent from now on; with `require` drop telemetry frames that are
         not validly signed (PX4's unsigned-ok radio messages excepted)."""
         self.signing = LinkSigning(key, SigningPolicy(require=require))
-        self.signing.sign_outgoing(self.conn.mav, link_id)
+        self.signing.sign_outgoing(_SigningHolder(self._mav_signing), link_id)
 
     def signing_counts(self) -> dict[str, int] | None:
         return None if self.signing is None else self.signing.counters.as_dict()
@@ -219,10 +247,13 @@ class AutopilotLink:
         return None
 
     def _tx(self) -> Any:
-        """The pymavlink object to send with (its signing clock brought up to date)."""
+        """The pymavlink object to send with (this vehicle's signing installed, its clock
+        brought up to date)."""
+        mav = self.conn.mav
+        mav.signing = self._mav_signing
         if self.signing is not None:
-            self.signing.before_send(self.conn.mav)
-        return self.conn.mav
+            self.signing.before_send(mav)
+        return mav
 
     # ------------------------------------------------------------------ receive
 
@@ -230,7 +261,10 @@ class AutopilotLink:
         return self.conn.port.fileno()
 
     def poll(self) -> int:
-        """Drain every pending message; returns how many were taken in."""
+        """Drain every pending message; returns how many were taken in (on a shared link:
+        every vehicle's, each routed to its own link)."""
+        if self.shared is not None:
+            return self.shared.poll()
         n = 0
         while True:
             try:
@@ -241,18 +275,36 @@ class AutopilotLink:
             if msg is None:
                 break
             n += 1
-            if msg.get_type().startswith("UNKNOWN_"):
-                self._forget(msg.get_type())
-            if self.signing is not None and not self._signed_ok(msg):
-                continue
-            self._take(msg)
+            self.traffic.received(msg)
+            self._receive(msg)
         return n
+
+    def _receive(self, msg: Any) -> None:
+        """One parsed message: forget unknown ids, check its signature, take it in."""
+        if msg.get_type().startswith("UNKNOWN_"):
+            self._forget(msg.get_type())
+        if self.signing is not None and not self._signed_ok(msg):
+            return
+        self._take(msg)
+
+    def discover(self, timeout: float, tick: Callable[[], None] | None = None) -> Discovery | None:
+        """On a shared link: which autopilots it carries (`SharedLink.discover`, done once
+        for all its vehicles); None for a link of its own."""
+        if self.shared is None:
+            return None
+        return self.shared.discover(timeout, tick)
+
+    def link_stats(self) -> dict[str, Any]:
+        """Traffic of this link (shared: of the whole connection) for the summary."""
+        out: dict[str, Any] = {"url": self.url, "traffic": self.traffic.as_dict()}
+        if self.shared is not None:
+            out.update(self.shared.stats())
+        return out
 
     def _forget(self, mtype: str) -> None:
         """pymavlink keeps the last message of every type per system: an unknown id (24 bits
         of them) would grow it without bound (found by the bridge fuzzer, seed 1)."""
-        for st in self.conn.sysid_state.values():
-            st.messages.pop(mtype, None)
+        _forget(self.conn, mtype)
 
     def receive(self, data: bytes) -> int:
         """One datagram through `poll`'s path (pymavlink's `recv_msg`, signing, `_take`)
@@ -260,11 +312,15 @@ class AutopilotLink:
         mav = self.conn.mav
         mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1
         pending = [bytes(data)]
+        before = self.conn.__dict__.get("recv")
         self.conn.recv = lambda n=None: pending.pop() if pending else b""
         try:
             return self.poll()
         finally:
-            del self.conn.recv  # back to the class's socket read
+            if before is None:
+                del self.conn.recv  # back to the class's socket read
+            else:
+                self.conn.recv = before
 
     def _signed_ok(self, msg: Any) -> bool:
         """The signing verdict on one received message (BAD_DATA is not judged)."""
@@ -290,13 +346,16 @@ class AutopilotLink:
         src = msg.get_srcSystem()
         if msg.get_srcComponent() != 1 or (self.sysid is not None and src != self.sysid):
             return
+        if self.expect_sysid is not None and src != self.expect_sysid:
+            return
         now = time.monotonic()
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS:
                 return
             if self.sysid is None:
                 self.sysid = src
-                self.conn.target_system, self.conn.target_component = src, 1
+                if self.shared is None:
+                    self.conn.target_system, self.conn.target_component = src, 1
             self.heartbeat = Heartbeat(
                 mode=_decode_mode(msg.base_mode, msg.custom_mode),
                 armed=bool(msg.base_mode & SAFETY_ARMED),
@@ -576,6 +635,337 @@ class AutopilotLink:
             if left <= 0.0:
                 return False
             wait_readable([self], min(left, 0.01))
+
+
+class _SigningHolder:
+    """What `LinkSigning.sign_outgoing` configures: an object with a `signing` state."""
+
+    def __init__(self, signing: Any) -> None:
+        self.signing = signing
+
+
+class Traffic:
+    """Bytes and frames per message type, received and sent (whole MAVLink frames, signature
+    included), since `reset`: what a link costs a radio."""
+
+    def __init__(self) -> None:
+        self.rx_bytes: Counter[str] = Counter()
+        self.rx_frames: Counter[str] = Counter()
+        self.tx_bytes: Counter[str] = Counter()
+        self.tx_frames: Counter[str] = Counter()
+        self.t0 = time.monotonic()
+
+    def reset(self) -> None:
+        for c in (self.rx_bytes, self.rx_frames, self.tx_bytes, self.tx_frames):
+            c.clear()
+        self.t0 = time.monotonic()
+
+    def watch_sends(self, mav: Any) -> None:
+        """Count every frame `mav` (a pymavlink MAVLink object) sends."""
+        mav.send_callback, mav.send_callback_args, mav.send_callback_kwargs = self._sent, (), {}
+
+    def _sent(self, msg: Any) -> None:
+        t = msg.get_type()
+        self.tx_bytes[t] += len(msg.get_msgbuf())
+        self.tx_frames[t] += 1
+
+    def received(self, msg: Any) -> None:
+        t = msg.get_type()
+        with contextlib.suppress(Exception):
+            self.rx_bytes[t] += len(msg.get_msgbuf())
+        self.rx_frames[t] += 1
+
+    def as_dict(self) -> dict[str, Any]:
+        """Per type and in total: bytes/s and frames/s received and sent since `reset`."""
+        dt = max(1e-9, time.monotonic() - self.t0)
+
+        def rates(b: Counter[str], f: Counter[str]) -> dict[str, Any]:
+            per = {
+                t: {"bytes_per_s": b[t] / dt, "frames_per_s": f[t] / dt}
+                for t in sorted(b, key=lambda k: -b[k])
+            }
+            return {"bytes_per_s": sum(b.values()) / dt, "by_type": per}
+
+        return {
+            "seconds": dt,
+            "received": rates(self.rx_bytes, self.rx_frames),
+            "sent": rates(self.tx_bytes, self.tx_frames),
+        }
+
+
+# MAV_TYPEs that are no vehicle: a ground station, an onboard computer, a router, ...
+NOT_VEHICLES = frozenset(
+    {
+        mavlink.MAV_TYPE_GCS,
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink.MAV_TYPE_GIMBAL,
+        mavlink.MAV_TYPE_ADSB,
+        mavlink.MAV_TYPE_CAMERA,
+        mavlink.MAV_TYPE_CHARGING_STATION,
+        mavlink.MAV_TYPE_FLARM,
+        mavlink.MAV_TYPE_SERVO,
+        mavlink.MAV_TYPE_ODID,
+        mavlink.MAV_TYPE_GENERIC,
+    }
+)
+CLOCK_JUMP_MS = 1000  # a boot clock this far behind its newest stamp: another autopilot
+CLOCK_JUMPS_MAX = 2  # more such jumps in discovery than a single reboot explains
+
+
+@dataclass
+class Heard:
+    """One (system, component) heard on a shared link during discovery."""
+
+    sysid: int
+    compid: int
+    autopilot: int | None = None  # MAV_AUTOPILOT of its heartbeat (None: no heartbeat)
+    mav_type: int | None = None
+    frames: int = 0
+    addrs: set[tuple[str, int]] = field(default_factory=set)
+    newest_boot_ms: int = -1
+    clock_jumps: int = 0  # boot-clock stamps far behind the newest: two clocks interleave
+
+    @property
+    def is_autopilot(self) -> bool:
+        return (
+            self.autopilot is not None
+            and self.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            and self.mav_type not in NOT_VEHICLES
+        )
+
+    def describe(self) -> str:
+        ap = _enum_name("MAV_AUTOPILOT", self.autopilot)
+        kind = _enum_name("MAV_TYPE", self.mav_type)
+        where = ", ".join(f"{a}:{p}" for a, p in sorted(self.addrs))
+        return (
+            f"system {self.sysid} component {self.compid} ({ap}, {kind}, {self.frames} frames"
+            + (f", from {where}" if where else "")
+            + ")"
+        )
+
+
+@dataclass(frozen=True)
+class Discovery:
+    """What discovery found on a shared link: the listing, and the refusal (None: fine)."""
+
+    url: str
+    heard: tuple[Heard, ...]
+    problem: str | None
+
+    @property
+    def listing(self) -> str:
+        aps = [h.describe() for h in self.heard if h.is_autopilot]
+        others = [h.describe() for h in self.heard if not h.is_autopilot]
+        text = f"one link {self.url}: autopilots heard: " + ("; ".join(aps) or "none")
+        if others:
+            text += "; other systems: " + "; ".join(others)
+        return text
+
+
+class SharedLink:
+    """One MAVLink connection carrying several vehicles, told apart by system id.
+
+    `vehicle(name, sysid)` gives that system's `AutopilotLink`; `poll` reads the connection
+    once and routes each frame by its source system (other systems: counted in `unrouted`).
+    `discover` listens for `discovery_s` (at least two heartbeat periods) and refuses the
+    link, naming what it heard, when a vehicle's id is not heard from an autopilot on
+    component 1, or when more than one autopilot claims it: another autopilot component
+    of that system, heartbeats of that system from two addresses, or two boot clocks
+    interleaving in its telemetry (two autopilots behind one router)."""
+
+    def __init__(
+        self,
+        url: str,
+        source_system: int = 245,
+        source_component: int = 191,
+        discovery_s: float = 2.2,
+    ) -> None:
+        self.url = url
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=source_system, source_component=source_component, dialect="common"
+        )
+        self.traffic = Traffic()
+        self.traffic.watch_sends(self.conn.mav)
+        self.discovery_s = discovery_s
+        self.vehicles: dict[int, AutopilotLink] = {}
+        self.heard: dict[tuple[int, int], Heard] = {}
+        self.unrouted: Counter[int] = Counter()  # frames of systems that are no vehicle of ours
+        self.bad_count = 0
+        self._addr: tuple[str, int] | None = None
+        self._discovery: Discovery | None = None
+        if isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server:
+            self.conn.recv = self._recv_udp  # the same read, remembering the sender
+
+    def vehicle(self, name: str, sysid: int) -> AutopilotLink:
+        """The link of system `sysid` on this connection (ValueError: bad or taken id)."""
+        if not (isinstance(sysid, int) and 1 <= sysid <= 255):
+            raise ValueError(f"sysid: must be an integer in [1, 255] (got {sysid!r})")
+        if sysid in self.vehicles:
+            raise ValueError(
+                f"sysid: system {sysid} is already vehicle {self.vehicles[sysid].name} "
+                f"on {self.url} (each vehicle needs its own id)"
+            )
+        link = AutopilotLink(f"{self.url} system {sysid}", name, shared=self, sysid=sysid)
+        self.vehicles[sysid] = link
+        return link
+
+    def _recv_udp(self, n: int | None = None) -> bytes:
+        conn = self.conn
+        try:
+            data, addr = conn.port.recvfrom(65535)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b""
+            raise
+        conn.clients.add(addr)
+        conn.clients_last_alive[addr] = time.time()
+        self._addr = addr
+        return data
+
+    def poll(self) -> int:
+        """Drain the connection; route every frame to its vehicle by source system."""
+        n = 0
+        while True:
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, struct.error, ValueError, IndexError):
+                self.bad_count += 1
+                continue
+            if msg is None:
+                break
+            n += 1
+            self.traffic.received(msg)
+            if msg.get_type() == "BAD_DATA":
+                self.bad_count += 1
+                continue
+            self._note(msg)
+            link = self.vehicles.get(msg.get_srcSystem())
+            if link is None:
+                self.unrouted[msg.get_srcSystem()] += 1
+                if msg.get_type().startswith("UNKNOWN_"):
+                    _forget(self.conn, msg.get_type())
+                continue
+            link._receive(msg)
+        return n
+
+    def _note(self, msg: Any) -> None:
+        """Who is on the link: heartbeats, frames, sender addresses, boot clocks."""
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
+        h = self.heard.get(key)
+        if h is None:
+            if len(self.heard) >= 64:  # a flood of made-up systems stays bounded
+                return
+            h = self.heard[key] = Heard(*key)
+        h.frames += 1
+        if msg.get_type() == "HEARTBEAT":
+            h.autopilot, h.mav_type = int(msg.autopilot), int(msg.type)
+            if self._addr is not None and len(h.addrs) < 8:
+                h.addrs.add(self._addr)
+        boot = getattr(msg, "time_boot_ms", None)
+        if isinstance(boot, int):
+            if h.newest_boot_ms - boot > CLOCK_JUMP_MS:
+                h.clock_jumps += 1
+            h.newest_boot_ms = max(h.newest_boot_ms, boot)
+
+    def discover(self, timeout: float, tick: Callable[[], None] | None = None) -> Discovery:
+        """Listen at least `discovery_s` (and until every vehicle's id is heard, or
+        `timeout`); the same answer for every later call."""
+        if self._discovery is not None:
+            return self._discovery
+        t0 = time.monotonic()
+        while True:
+            self.poll()
+            waited = time.monotonic() - t0
+            have = all(self._autopilots(s) for s in self.vehicles)
+            if (have and waited >= self.discovery_s) or waited >= max(timeout, self.discovery_s):
+                break
+            if tick is not None:
+                tick()
+            _select([self.conn.port.fileno()], 0.02)
+        heard = tuple(sorted(self.heard.values(), key=lambda h: (h.sysid, h.compid)))
+        self._discovery = Discovery(self.url, heard, self._problem(waited))
+        return self._discovery
+
+    def _autopilots(self, sysid: int) -> list[Heard]:
+        return [h for h in self.heard.values() if h.sysid == sysid and h.is_autopilot]
+
+    def _problem(self, waited: float) -> str | None:
+        names = {s: link.name for s, link in self.vehicles.items()}
+        ids = ", ".join(f"{n} = {s}" for s, n in names.items())
+        for sysid, name in names.items():
+            aps = self._autopilots(sysid)
+            heard = "; ".join(h.describe() for h in self.heard.values() if h.is_autopilot)
+            if not aps or all(h.compid != 1 for h in aps):
+                return (
+                    f"one link {self.url}: no autopilot with system id {sysid} (vehicle {name}) "
+                    f"on component 1 within {waited:.1f} s; autopilots heard: {heard or 'none'}"
+                    f" (asked for {ids})"
+                )
+            why = []
+            if len(aps) > 1:
+                why.append(f"{len(aps)} autopilot components")
+            addrs = set().union(*(h.addrs for h in aps))
+            if len(addrs) > 1:
+                why.append(f"heartbeats from {len(addrs)} addresses")
+            jumps = sum(h.clock_jumps for h in aps)
+            if jumps > CLOCK_JUMPS_MAX:
+                why.append(f"its boot clock jumped back {jumps} times (two clocks interleave)")
+            if why:
+                return (
+                    f"one link {self.url}: system id {sysid} (vehicle {name}) is claimed by more "
+                    f"than one autopilot ({', '.join(why)}): "
+                    + "; ".join(h.describe() for h in aps)
+                    + "; give every vehicle its own MAV_SYS_ID"
+                )
+        return None
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "one_link": True,
+            "vehicles": {link.name: s for s, link in self.vehicles.items()},
+            "heard": [h.describe() for h in self.heard.values()],
+            "unrouted_frames": {str(k): v for k, v in self.unrouted.items()},
+            "bad_frames": self.bad_count,
+        }
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+
+def discover(
+    links: tuple[AutopilotLink, ...] | list[AutopilotLink],
+    timeout: float,
+    tick: Callable[[], None] | None = None,
+) -> list[Discovery]:
+    """Discovery of every shared connection among `links`, once each (none: [])."""
+    out: list[Discovery] = []
+    for link in links:
+        d = link.discover(timeout, tick)
+        if d is not None and d not in out:
+            out.append(d)
+    return out
+
+
+def _enum_name(enum: str, value: int | None) -> str:
+    if value is None:
+        return "no heartbeat"
+    entry = mavlink.enums.get(enum, {}).get(value)
+    if entry is None:
+        return f"{enum} {value}"
+    return entry.name.removeprefix(enum + "_")
+
+
+def _forget(conn: Any, mtype: str) -> None:
+    for st in conn.sysid_state.values():
+        st.messages.pop(mtype, None)
+
+
+def _select(fds: list[int], timeout: float) -> None:
+    try:
+        select.select(fds, [], [], max(0.0, timeout))
+    except (OSError, ValueError):
+        time.sleep(max(0.0, timeout))
 
 
 def implausible(msg: Any) -> str | None:

@@ -92,8 +92,10 @@ def start_emulator(
     params: Sequence[str] = (),
     extra: Sequence[str] = (),
     timeout: float = 20.0,
+    one_link: bool = False,
 ) -> Helper:
-    """`python -m sim_autopilot` for a scenario case; sends to 127.0.0.1:targets."""
+    """`python -m sim_autopilot` for a scenario case; sends to 127.0.0.1:targets (with
+    `one_link`: both vehicles on one port, sending to targets[0])."""
     argv = [
         "-m",
         "sim_autopilot",
@@ -112,6 +114,8 @@ def start_emulator(
         "--altitude",
         str(altitude_m),
     ]
+    if one_link:
+        argv += ["--one-link", f"0,{targets[0]}"]
     if lockstep:
         argv.append("--lockstep")
     if airborne:

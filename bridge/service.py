@@ -43,7 +43,15 @@ import numpy as np
 
 from bridge import setpoints as sp
 from bridge.frames import CommonFrame, ned_to_paper
-from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
+from bridge.links import (
+    OFFBOARD,
+    ON_GROUND,
+    AutopilotLink,
+    Result,
+    discover,
+    mode_name,
+    wait_readable,
+)
 from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from guidance.controller import Guidance
@@ -348,6 +356,10 @@ class Mission:
 
     def _connect(self) -> None:
         self._event(f"connecting to A at {self.a.url}, B at {self.b.url}")
+        for found in discover(self.links, self.cfg.connect_timeout_s, tick=self._check_signal):
+            self._event(found.listing)  # one connection for both: who is on it
+            if found.problem is not None:
+                raise SafetyStop(found.problem)
         for link in self.links:
             res = link.wait_heartbeat(self.cfg.connect_timeout_s, tick=self._check_signal)
             if res is not Result.SUCCESS:
@@ -1120,6 +1132,7 @@ class Mission:
                 "rx_stale": {link.name: link.stale_count for link in self.links},
                 "rx_implausible": {link.name: dict(link.implausible) for link in self.links},
                 "platform_feed": self.feed.counts(),
+                "links": {link.name: link.link_stats() for link in self.links},
                 "events": self.events,
             }
         )

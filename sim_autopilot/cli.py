@@ -7,6 +7,9 @@ MAVLink 2 signing: `--signing-key FILE` (32 raw bytes or 64 hex chars, mode 0600
 everything the vehicles send; `--require-signing` also refuses frames without a valid
 signature except RADIO_STATUS, ADSB_VEHICLE and COLLISION (as PX4 with MAV_SIGN_CFG set).
 READY says `"signing": "off"|"optional"|"required"`; DONE gives the per-vehicle counters.
+
+`--one-link BIND[,TARGET]` puts every vehicle on one UDP port (as a MAVLink router or a
+telemetry radio shows them): a client tells them apart by system id (READY's `sysids`).
 """
 
 from __future__ import annotations
@@ -78,6 +81,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind-ports", type=_ints, help="explicit bind ports (0 = any free)")
     p.add_argument("--target-ports", type=_ints, help="explicit target ports (-1 = none)")
     p.add_argument(
+        "--one-link",
+        type=_ints,
+        metavar="BIND[,TARGET]",
+        help="every vehicle on one UDP port, as behind a MAVLink router (BIND 0 = any free "
+        "port; sends to 127.0.0.1:TARGET, and to whoever sent last; TARGET -1 = none)",
+    )
+    p.add_argument(
         "--param",
         action="append",
         default=[],
@@ -140,6 +150,9 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         raise ValueError(f"--bind-ports/--target-ports: give {n} values")
     alt = args.altitude if args.airborne else 0.0
     key = _signing_key(args)
+    one = getattr(args, "one_link", None)
+    if one is not None and len(one) not in (1, 2):
+        raise ValueError("--one-link: expected BIND or BIND,TARGET")
     vehicles = tuple(
         VehicleConfig(
             response=responses[i],
@@ -165,6 +178,8 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         origin=args.origin,
         signing_key=key,
         require_signing=bool(getattr(args, "require_signing", False)),
+        one_link_bind_port=None if one is None else one[0],
+        one_link_target_port=-1 if one is None or len(one) == 1 else one[1],
     )
     if args.scenario:
         from sim_autopilot.scenario import config_from_case, load_case
@@ -217,6 +232,7 @@ def run(args: argparse.Namespace) -> int:
         "lockstep": cfg.lockstep,
         "coupling": cfg.coupling,
         "signing": _signing_mode(cfg),
+        "one_link": emu.one_link,
         "pid": os.getpid(),
     }
     print("READY " + json.dumps(ready), flush=True)

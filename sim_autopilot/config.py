@@ -20,6 +20,11 @@ RESPONSE_DEFAULTS: dict[str, dict[str, float]] = {
 }
 
 
+def _check_key(name: str, key: object) -> None:
+    if not isinstance(key, bytes) or len(key) != 32 or not any(key):
+        raise ValueError(f"{name}: must be 32 bytes, not all zero (see signing.load_key)")
+
+
 def _finite(name: str, x: float) -> None:
     if not isinstance(x, (int, float)) or not math.isfinite(x):
         raise ValueError(f"{name}: {x!r} must be a finite number")
@@ -40,6 +45,8 @@ class VehicleConfig:
     bind_port: int | None = None  # None: 14580 + i; 0: any free port
     target_port: int | None = None  # None: 14540 + i; -1: no fixed target (answer peers only)
     sysid: int | None = None  # None: i + 1
+    # this vehicle's own signing key (None: the emulator's signing_key, if any)
+    signing_key: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.response not in RESPONSES:
@@ -66,6 +73,8 @@ class VehicleConfig:
             raise ValueError("target_port: must be -1 or in [1, 65535]")
         if self.sysid is not None and not 1 <= self.sysid <= 254:
             raise ValueError("sysid: must be in [1, 254]")
+        if self.signing_key is not None:
+            _check_key("signing_key", self.signing_key)
 
     def merged_params(self) -> dict[str, float]:
         out = dict(RESPONSE_DEFAULTS[self.response])
@@ -94,6 +103,11 @@ class EmulatorConfig:
     # require_signing refuses frames without a valid signature except PX4's unsigned ids.
     signing_key: bytes | None = field(default=None, repr=False)
     require_signing: bool = False
+    # one link (a router's single endpoint): every vehicle on one socket bound to
+    # one_link_bind_port (0: any free port), sending to one_link_target_port (-1: peers only);
+    # None: each vehicle its own port (PX4 SITL's way)
+    one_link_bind_port: int | None = None
+    one_link_target_port: int = -1
 
     def __post_init__(self) -> None:
         if not self.vehicles:
@@ -132,17 +146,28 @@ class EmulatorConfig:
                 )
             if a[2] != b[2]:
                 raise ValueError("vehicles: rigid coupling needs a common start altitude")
-        if self.signing_key is not None and (
-            not isinstance(self.signing_key, bytes)
-            or len(self.signing_key) != 32
-            or not any(self.signing_key)
+        if self.signing_key is not None:
+            _check_key("signing_key", self.signing_key)
+        if (
+            self.require_signing
+            and self.signing_key is None
+            and any(v.signing_key is None for v in self.vehicles)
         ):
-            raise ValueError("signing_key: must be 32 bytes, not all zero (see signing.load_key)")
-        if self.require_signing and self.signing_key is None:
-            raise ValueError("require_signing: needs a signing_key")
+            raise ValueError("require_signing: needs a signing_key (or one per vehicle)")
+        p = self.one_link_bind_port
+        if p is not None and not 0 <= p <= 65535:
+            raise ValueError("one_link_bind_port: must be in [0, 65535]")
+        t = self.one_link_target_port
+        if not (t == -1 or 1 <= t <= 65535):
+            raise ValueError("one_link_target_port: must be -1 or in [1, 65535]")
         sysids = [v.sysid or i + 1 for i, v in enumerate(self.vehicles)]
         if len(set(sysids)) != len(sysids):
             raise ValueError("vehicles: system ids must be distinct")
+
+    def key_of(self, i: int) -> bytes | None:
+        """The signing key vehicle i uses (its own, else the emulator's; None: no signing)."""
+        own = self.vehicles[i].signing_key
+        return own if own is not None else self.signing_key
 
     @property
     def dt_us(self) -> int:

@@ -7,6 +7,7 @@ import copy
 import logging
 import math
 import select
+import socket
 import threading
 import time
 import traceback
@@ -156,22 +157,32 @@ class Emulator:
     def start(self) -> Emulator:
         """Bind the sockets and start the I/O and stepping thread."""
         cfg = self.config
+        shared: socket.socket | None = None
         try:
+            if cfg.one_link_bind_port is not None:
+                shared = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                shared.bind(("127.0.0.1", cfg.one_link_bind_port))
+                shared.setblocking(False)
             for i, (node, vc) in enumerate(zip(self.nodes, cfg.vehicles, strict=True)):
                 port = BASE_BIND_PORT + i if vc.bind_port is None else vc.bind_port
                 tport = BASE_TARGET_PORT + i if vc.target_port is None else vc.target_port
+                if shared is not None:
+                    tport = cfg.one_link_target_port
                 target = None if tport == -1 else ("127.0.0.1", tport)
+                key = cfg.key_of(i)
                 signing = (
                     None
-                    if cfg.signing_key is None
-                    else LinkSigning(cfg.signing_key, SigningPolicy(require=cfg.require_signing))
+                    if key is None
+                    else LinkSigning(key, SigningPolicy(require=cfg.require_signing))
                 )
                 self.endpoints.append(
-                    Endpoint(node, "127.0.0.1", port, target, cfg.lockstep, signing)
+                    Endpoint(node, "127.0.0.1", port, target, cfg.lockstep, signing, shared)
                 )
         except OSError:
             for ep in self.endpoints:
                 ep.close()
+            if shared is not None:
+                shared.close()
             self.endpoints = []
             raise
         if self._log_path:
@@ -207,6 +218,11 @@ class Emulator:
         self.stop()
 
     @property
+    def one_link(self) -> bool:
+        """All vehicles on one socket (`EmulatorConfig.one_link_bind_port`)."""
+        return self.config.one_link_bind_port is not None
+
+    @property
     def ports(self) -> list[int]:
         """The UDP port each vehicle is bound to."""
         return [ep.port for ep in self.endpoints]
@@ -217,8 +233,10 @@ class Emulator:
 
     # -- the loop --------------------------------------------------------------------
     def _run(self) -> None:
-        socks = [ep.sock for ep in self.endpoints]
-        by_sock = {ep.sock: ep for ep in self.endpoints}
+        by_sock: dict[socket.socket, list[Endpoint]] = {}
+        for ep in self.endpoints:
+            by_sock.setdefault(ep.sock, []).append(ep)
+        socks = list(by_sock)
         while not self._stop.is_set():
             try:
                 now = time.monotonic()
@@ -228,7 +246,11 @@ class Emulator:
                 readable, _, _ = select.select(socks, [], [], timeout)
                 with self._lock:
                     for s in readable:
-                        by_sock[s].drain(self.t_us)
+                        eps = by_sock[s]
+                        if len(eps) == 1:
+                            eps[0].drain(self.t_us)
+                        else:
+                            drain_shared(s, eps, self.t_us)
                     self._advance()
             except Exception:  # keep flying whatever a handler did; record it
                 msg = traceback.format_exc()
@@ -456,3 +478,18 @@ class Emulator:
                 return True
             time.sleep(poll_s)
         return bool(predicate(self))
+
+
+def drain_shared(sock: socket.socket, endpoints: list[Endpoint], t_us: int) -> None:
+    """One socket, several vehicles (one-link mode): every datagram to every vehicle that
+    is not deaf; each takes what is addressed to it, as behind a router or on a radio."""
+    while True:
+        try:
+            data, addr = sock.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        for ep in endpoints:
+            if not ep.deaf:
+                ep.datagram(data, addr, t_us)

@@ -2,7 +2,11 @@
 
 Like PX4 SITL instance i, the endpoint binds one UDP port and sends every message to its
 configured target (127.0.0.1:14540+i by default) and to the last address that sent it a
-valid frame. Each datagram is parsed on its own (pymavlink, robust parsing), so a
+valid frame. In one-link mode all endpoints share one socket (a MAVLink router's or a
+radio's single endpoint): every datagram reaches every vehicle, each handles what is
+addressed to it (target system 0 or its own) and signs with its own key.
+
+Each datagram is parsed on its own (pymavlink, robust parsing), so a
 truncated or corrupt frame never swallows the next one. Messages are handled with PX4's
 semantics (see WIRE.md); the vehicle state lives in the node (`Node` in emulator.py).
 
@@ -89,11 +93,14 @@ class Endpoint:
         target: tuple[str, int] | None,
         lockstep: bool,
         signing: LinkSigning | None = None,
+        sock: socket.socket | None = None,
     ) -> None:
         self.node = node
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, bind_port))
-        self.sock.setblocking(False)
+        if sock is None:  # a port of its own (PX4 SITL); else one shared by all (a router)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.bind((host, bind_port))
+            sock.setblocking(False)
+        self.sock = sock
         self.port: int = self.sock.getsockname()[1]
         self.target = target
         self.peer: tuple[str, int] | None = None
