@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.cli import build_parser
-from bridge.links import AutopilotLink
+from bridge.links import AutopilotLink, SharedLink
 from bridge.platform import PlatformFeed, SimClock, open_session
 from bridge.platform_sim import PlatformPublisher, Profile
 from bridge.procs import free_port
@@ -53,11 +53,18 @@ def fly_in_process(
     platform_fault_at_s: float = math.inf,
     platform_origin: Any = None,
     inject: Callable[[Emulator, dict[str, float]], bool] | None = None,
+    one_link: bool = False,
+    sysids: tuple[int, int] = (1, 2),
+    vehicle_keys: tuple[bytes | None, bytes | None] = (None, None),
+    bridge_keys: tuple[bytes | None, bytes | None] = (None, None),
+    require_signing: bool = False,
     **mission: Any,
 ) -> Flight:
     """One lockstep mission against an in-process emulator and platform publisher.
 
     `inject(emu, record)` is polled from a thread until it returns True (fault injection).
+    `one_link`: both vehicles on one emulator port, the bridge on one `SharedLink` asking
+    for `sysids`. `vehicle_keys`/`bridge_keys`: each side's signing key per vehicle.
     """
     pa, pb = free_port(), free_port()
     zp = free_port(__import__("socket").SOCK_STREAM)
@@ -71,6 +78,7 @@ def fly_in_process(
                 target_port=t,
                 start_ned=(0.0, case.link.L * i, 0.0),
                 origin=origins[i],
+                signing_key=vehicle_keys[i],
             )
             for i, t in enumerate((pa, pb))
         ),
@@ -78,12 +86,22 @@ def fly_in_process(
         lockstep=True,
         lockstep_timeout_s=5.0 if airborne else 0.25,
         airborne=airborne,
+        require_signing=require_signing,
+        one_link_bind_port=0 if one_link else None,
+        one_link_target_port=pa,
     )
     emu_cfg = config_from_case(case, base, altitude_m=10.0)
-    links = (
-        AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
-        AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
-    )
+    if one_link:
+        shared = SharedLink(f"udpin:127.0.0.1:{pa}")
+        links = (shared.vehicle("A", sysids[0]), shared.vehicle("B", sysids[1]))
+    else:
+        links = (
+            AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
+            AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
+        )
+    for i, (link, k) in enumerate(zip(links, bridge_keys, strict=True)):
+        if k is not None:
+            link.enable_signing(k, require_signing, link_id=i)
     bridge_session = open_session([f"tcp/127.0.0.1:{zp}"], [])
     pub_session = open_session([], [f"tcp/127.0.0.1:{zp}"])
     profile = (
