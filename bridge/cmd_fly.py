@@ -41,6 +41,7 @@ from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import Case, ScenarioError, load_scenario
 
 DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
+RADIO_RATE_HZ = 20.0  # setpoints and LOCAL_POSITION_NED per vehicle on a radio
 DEFAULT_A, DEFAULT_B = "udpin:127.0.0.1:14540", "udpin:127.0.0.1:14541"
 
 
@@ -55,6 +56,26 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="setpoints: accel (paper interface) or track (PX4 position control)",
     )
     p.add_argument("--rate", type=float, default=100.0, help="guidance loop rate [Hz]")
+    p.add_argument(
+        "--streams",
+        choices=("all", "minimal"),
+        default="all",
+        help="telemetry asked of the vehicles: all their default streams, or only what the "
+        "mission uses (minimal: for a telemetry radio)",
+    )
+    p.add_argument(
+        "--setpoint-rate",
+        type=float,
+        default=None,
+        help="setpoints (and LOCAL_POSITION_NED) per second per vehicle, below --rate: the "
+        "guidance still runs every cycle (real time only; default: one per cycle)",
+    )
+    p.add_argument(
+        "--radio",
+        action="store_true",
+        help=f"fit a 57,600 baud telemetry radio: --setpoint-rate {RADIO_RATE_HZ:g} "
+        "--streams minimal (docs/one-link.md has the measured traffic and landing)",
+    )
     p.add_argument("--altitude", type=float, default=10.0, help="mission height [m]")
     p.add_argument(
         "--end",
@@ -232,10 +253,13 @@ def open_links(
 def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> MissionConfig:
     if args.t_max is not None:
         case = replace(case, sim=replace(case.sim, t_max=args.t_max))
+    radio = bool(getattr(args, "radio", False))
     kw: dict[str, Any] = {
         "case": case,
         "setpoint_mode": args.setpoint_mode,
         "rate_hz": args.rate,
+        "setpoint_rate_hz": RADIO_RATE_HZ if radio else getattr(args, "setpoint_rate", None),
+        "streams": "minimal" if radio else getattr(args, "streams", "all"),
         "altitude_m": args.altitude,
         "end": args.end,
         "lockstep": getattr(args, "lockstep", False),

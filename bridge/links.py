@@ -95,6 +95,7 @@ POS_MAX_M = 1.0e6
 VEL_MAX_MPS = 300.0
 PARAM_MAX = 2.0**31  # |value| of any PX4 parameter (INT32 range)
 MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
+CLOCK_LEAK = 1e-3  # s/s: how fast a clock-offset estimate may drift up (1000 ppm)
 
 
 class Result(enum.Enum):
@@ -218,6 +219,10 @@ class AutopilotLink:
         self.sig_invalid = 0  # frames whose signature did not verify
         self.stale_count = 0  # LOCAL_POSITION_NED older than the one we hold (dropped)
         self.implausible: Counter[str] = Counter()  # "TYPE: why" -> frames dropped
+        # vehicle boot clock -> our monotonic clock: min over samples of (arrival - stamp),
+        # the least-delayed sample's (queueing only adds); leaks up for clock drift
+        self.clock_offset_s: float | None = None
+        self._clock_seen = (0.0, -1)
 
     # ------------------------------------------------------------------ signing
 
@@ -374,6 +379,7 @@ class AutopilotLink:
             if self.kin is not None and int(msg.time_boot_ms) < self.kin.t_boot_ms:
                 self.stale_count += 1  # reordered or duplicated: never go back in time
                 return
+            self._track_clock(int(msg.time_boot_ms), now)
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             self.kin = Kinematics(
                 t_boot_ms=int(msg.time_boot_ms),
@@ -420,6 +426,24 @@ class AutopilotLink:
             del self.statustext[:-MAX_KEPT]
         if self.on_message is not None:
             self.on_message(self.name, msg)
+
+    def _track_clock(self, t_boot_ms: int, now: float) -> None:
+        off = now - t_boot_ms * 1e-3
+        t_prev, boot_prev = self._clock_seen
+        if self.clock_offset_s is None or t_boot_ms < boot_prev:
+            self.clock_offset_s = off
+        else:
+            leak = CLOCK_LEAK * max(0.0, now - t_prev)
+            self.clock_offset_s = min(self.clock_offset_s + leak, off)
+        self._clock_seen = (now, t_boot_ms)
+
+    def sample_time_s(self) -> float | None:
+        """When the held LOCAL_POSITION_NED was taken, on our monotonic clock (its stamp
+        through the vehicle's clock offset): unlike its arrival time, not delayed by a
+        queue. None without a sample."""
+        if self.kin is None or self.clock_offset_s is None:
+            return None
+        return self.kin.t_boot_ms * 1e-3 + self.clock_offset_s
 
     def telemetry_age_s(self, now_ms: int) -> float:
         """Age of the latest LOCAL_POSITION_NED on the vehicle clock (inf if none)."""
@@ -966,6 +990,68 @@ def _select(fds: list[int], timeout: float) -> None:
         select.select(fds, [], [], max(0.0, timeout))
     except (OSError, ValueError):
         time.sleep(max(0.0, timeout))
+
+
+# Streams the mission uses: LOCAL_POSITION_NED at the guidance rate, EXTENDED_SYS_STATE
+# (landed state), HEARTBEAT (mode, armed; always on). "minimal" turns off the rest of what
+# PX4 (and the emulator) stream by default on an offboard link: on a telemetry radio every
+# byte of them is a byte less for setpoints.
+STREAMS = ("all", "minimal")
+UNUSED_STREAMS = (
+    mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    mavlink.MAVLINK_MSG_ID_ALTITUDE,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
+    mavlink.MAVLINK_MSG_ID_ODOMETRY,
+    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+    mavlink.MAVLINK_MSG_ID_UTM_GLOBAL_POSITION,
+    mavlink.MAVLINK_MSG_ID_VIBRATION,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC,
+)
+
+
+def configure_streams(
+    link: AutopilotLink,
+    rate_hz: float,
+    streams: str,
+    lockstep: bool,
+    tick: Callable[[], None] | None = None,
+) -> dict[str, str]:
+    """Ask for the mission's telemetry: LOCAL_POSITION_NED at `rate_hz` (not in lockstep:
+    there it comes every step) and EXTENDED_SYS_STATE at 5 Hz; with `streams="minimal"`
+    also turn every other default stream off. Returns {message: outcome} (refusals of
+    streams a vehicle does not have are normal)."""
+    if streams not in STREAMS:
+        raise ValueError(f"streams: must be one of {STREAMS} (got {streams!r})")
+    out: dict[str, str] = {}
+    plan: list[tuple[int, float]] = []
+    if not lockstep:
+        plan.append((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate_hz))
+        plan.append((mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0))
+    if streams == "minimal":
+        plan += [(mid, 0.0) for mid in UNUSED_STREAMS]
+    for mid, hz in plan:
+        if hz > 0.0:
+            res = link.set_message_interval(mid, hz, tick=tick)
+        else:  # interval -1: off
+            res = link.command(
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(mid), -1.0), timeout=1.0, tick=tick
+            )
+        out[mavlink.mavlink_map[mid].msgname] = res.value
+    return out
 
 
 def implausible(msg: Any) -> str | None:

@@ -48,6 +48,7 @@ from bridge.links import (
     ON_GROUND,
     AutopilotLink,
     Result,
+    configure_streams,
     discover,
     mode_name,
     wait_readable,
@@ -112,6 +113,13 @@ class MissionConfig:
     track_feedback: str = "reference"
     set_failsafe_hold: bool = False
     check_params: bool = True
+    # telemetry streams asked for: "all" (the vehicles' defaults, plus what the mission
+    # needs) or "minimal" (only what it needs: a telemetry radio, bridge.links.STREAMS)
+    streams: str = "all"
+    # setpoints (and LOCAL_POSITION_NED) per second per vehicle when below the guidance
+    # rate (a telemetry radio); None: one per cycle. Real time only: lockstep releases
+    # each world step with a setpoint.
+    setpoint_rate_hz: float | None = None
     t_max_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -123,6 +131,20 @@ class MissionConfig:
             raise ValueError(
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
             )
+        spr = self.setpoint_rate_hz
+        if spr is not None:
+            if not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
+                raise ValueError(
+                    f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
+                    f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
+                )
+            if self.lockstep:
+                raise ValueError(
+                    "setpoint_rate_hz (--setpoint-rate, --radio): lockstep needs a setpoint "
+                    "every world step; fly in real time (--realtime) for a lower rate"
+                )
+        if self.streams not in ("all", "minimal"):
+            raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (
@@ -153,6 +175,11 @@ class MissionConfig:
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def telemetry_rate_hz(self) -> float:
+        """LOCAL_POSITION_NED asked per vehicle: one per setpoint."""
+        return self.setpoint_rate_hz or self.rate_hz
 
     @property
     def feed_rules(self) -> FeedRules:
@@ -236,6 +263,8 @@ class Mission:
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
+        self.streams: dict[str, dict[str, str]] = {}
+        self._last_pair_s = -math.inf
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
@@ -375,9 +404,9 @@ class Mission:
                 raise SafetyStop(f"signing: {problem}")
             self._event(f"{link.name}: system {link.sysid}, mode {mode_name(hb.mode)}")
         for link in self.links:
-            if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
-                link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
-                link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
+            self.streams[link.name] = configure_streams(
+                link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
+            )
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -396,20 +425,27 @@ class Mission:
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
 
-        In lockstep both are brought to the same instant (the newest vehicle clock) with
-        their velocities: over a jittery link A's and B's latest samples can be of
-        different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
-        is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
+        Both are brought to the instant of the newer sample with their velocities: over a
+        jittery link, or at a radio's 20 Hz, A's and B's latest samples are of different
+        instants, and at 25 m/s 50 ms is 1.25 m of false link stretch. In lockstep the
+        vehicles share one clock; in real time each sample's instant is its stamp through
+        its vehicle's clock offset (`AutopilotLink.sample_time_s`; arrival times would
+        carry the queueing of a busy moment). The shift is bounded by the telemetry
+        timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
         out = []
         now_ms = self.now_ms()
-        for link in self.links:
+        t_sample = [link.sample_time_s() for link in self.links]
+        newest = max((t for t in t_sample if t is not None), default=0.0)
+        for link, t_s in zip(self.links, t_sample, strict=True):
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
             pos = self.frame.from_local(link.origin, link.kin.pos)
             if self.cfg.lockstep:
-                lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
-                pos = pos + link.kin.vel * lag
+                lag = max(now_ms - link.kin.t_boot_ms, 0) * 1e-3
+            else:
+                lag = max(newest - t_s, 0.0) if t_s is not None else 0.0
+            pos = pos + link.kin.vel * min(lag, self.cfg.telemetry_timeout_s)
             out.append(pos)
             out.append(link.kin.vel.copy())
         return out[0], out[1], out[2], out[3]
@@ -676,6 +712,15 @@ class Mission:
                 )
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
+        for link, s in ((self.a, sp_a), (self.b, sp_b)):  # every cycle, sent or not
+            if not s.is_finite():
+                raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
+        rate = self.cfg.setpoint_rate_hz
+        if rate is not None:  # a radio: every cycle computed, a setpoint every 1/rate s
+            now = self.now_s()
+            if now - self._last_pair_s < 1.0 / rate - 0.5 * self.cfg.dt:
+                return
+            self._last_pair_s = now
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
@@ -1119,6 +1164,7 @@ class Mission:
                 "setpoint_mode": self.cfg.setpoint_mode,
                 "lockstep": self.cfg.lockstep,
                 "rate_hz": self.cfg.rate_hz,
+                "setpoint_rate_hz": self.cfg.setpoint_rate_hz,
                 "terminal": self.terminal_info,
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
@@ -1133,6 +1179,7 @@ class Mission:
                 "rx_implausible": {link.name: dict(link.implausible) for link in self.links},
                 "platform_feed": self.feed.counts(),
                 "links": {link.name: link.link_stats() for link in self.links},
+                "streams": self.streams,
                 "events": self.events,
             }
         )

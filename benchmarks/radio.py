@@ -1,0 +1,194 @@
+"""What the bridge's traffic for two vehicles on one link costs a telemetry radio.
+
+`python -m benchmarks.radio [--case thetaL-90|M1] [--setting NAME ...] [--out FILE]`
+
+Flies the emulator's two vehicles (px4 response, rigid payload, real time: the rates are
+the ones asked of the vehicles, not lockstep's one sample per step) on one UDP link, once
+per setting, and measures on the bridge's one connection, over the guidance phase (take-off
+done to delivery), bytes/s and frames/s per message type received and sent: whole MAVLink
+frames, no UDP/IP headers. Reports them against a 57,600 baud radio (5,760 bytes/s of 8N1
+serial, both directions together: SiK radios share the air time) and the landing each
+setting gave (delivered, time, final range, relative speed, landing-angle, link, touchdown).
+
+Settings: "100hz" (the default: 100 Hz guidance and setpoints, every default stream),
+"100hz-minimal" (only the streams the mission uses), "20hz-minimal" (the whole loop at
+20 Hz), "radio" (`--radio`: guidance at 100 Hz, setpoints and LOCAL_POSITION_NED at 20 Hz,
+minimal streams), "radio-10hz" (the same at 10 Hz). Prints a table; `--out` writes the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from bridge.cli import build_parser
+from bridge.cmd_demo import VEHICLE_PARAMS
+from bridge.cmd_fly import fly, load_case, mission_config, open_links
+from bridge.links import Traffic
+from bridge.procs import free_port, start_emulator, start_platform
+
+RADIO_BYTES_PER_S = 57_600 / 10  # 8N1: 10 bits on the wire per byte
+SCENARIOS = {
+    "thetaL-90": "scenarios/paper-stationary.toml",
+    "M1": "scenarios/paper-maneuvering.toml",
+}
+SETTINGS: dict[str, list[str]] = {
+    "100hz": [],
+    "100hz-minimal": ["--streams", "minimal"],
+    "20hz-minimal": ["--rate", "20", "--streams", "minimal"],
+    "radio": ["--radio"],
+    "radio-10hz": ["--setpoint-rate", "10", "--streams", "minimal"],
+}
+
+
+def _snapshot(t: Traffic) -> dict[str, Counter[str]]:
+    return {
+        "rx_bytes": Counter(t.rx_bytes),
+        "rx_frames": Counter(t.rx_frames),
+        "tx_bytes": Counter(t.tx_bytes),
+        "tx_frames": Counter(t.tx_frames),
+        "t": Counter({"t": time.monotonic()}),  # type: ignore[dict-item]
+    }
+
+
+def _rates(a: dict[str, Counter[str]], b: dict[str, Counter[str]]) -> dict[str, Any]:
+    dt = b["t"]["t"] - a["t"]["t"]
+    out: dict[str, Any] = {"seconds": dt}
+    for d, key in (("received", "rx"), ("sent", "tx")):
+        by = b[f"{key}_bytes"] - a[f"{key}_bytes"]
+        fr = b[f"{key}_frames"] - a[f"{key}_frames"]
+        out[d] = {
+            "bytes_per_s": sum(by.values()) / dt,
+            "by_type": {
+                k: {"bytes_per_s": by[k] / dt, "frames_per_s": fr[k] / dt}
+                for k in sorted(by, key=lambda k: -by[k])
+            },
+        }
+    total = out["received"]["bytes_per_s"] + out["sent"]["bytes_per_s"]
+    out["total_bytes_per_s"] = total
+    out["radio_fraction"] = total / RADIO_BYTES_PER_S
+    return out
+
+
+def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
+    """One real-time one-link flight of `case_name` with `setting`; traffic and landing."""
+    scenario = SCENARIOS[case_name]
+    args = build_parser().parse_args(["demo", "--realtime", "--one-link", *SETTINGS[setting]])
+    case = load_case(scenario, case_name, None)
+    cfg = mission_config(args, case, lockstep=False)
+    out = root / f"{case_name}-{setting}"
+    out.mkdir(parents=True, exist_ok=True)
+    port, zp = free_port(), free_port(socket.SOCK_STREAM)
+    link_a, link_b = open_links(None, None, f"udpin:127.0.0.1:{port}", (1, 2))
+    marks: dict[str, dict[str, Counter[str]]] = {}
+
+    def log(line: str) -> None:
+        if "-> GUIDANCE" in line:
+            marks["start"] = _snapshot(link_a.traffic)
+        elif "-> TERMINAL" in line or "-> HOLD" in line:
+            marks.setdefault("end", _snapshot(link_a.traffic))
+
+    helpers = []
+    try:
+        helpers.append(start_platform(zp, scenario, case_name, clock=False))
+        helpers.append(
+            start_emulator(
+                scenario, case_name, (port, port), "px4", "rigid", lockstep=False,
+                altitude_m=args.altitude, params=VEHICLE_PARAMS, one_link=True,
+            )
+        )  # fmt: skip
+        oc = fly(
+            cfg, "", "", out, listen=[f"tcp/127.0.0.1:{zp}"], links=(link_a, link_b),
+            rrd=False, log=log,
+        )  # fmt: skip
+    finally:
+        for h in reversed(helpers):
+            h.stop()
+    s = oc.summary
+    traffic = _rates(marks["start"], marks["end"]) if "end" in marks else None
+    return {
+        "case": case_name,
+        "setting": setting,
+        "rate_hz": cfg.rate_hz,
+        "setpoint_rate_hz": cfg.setpoint_rate_hz,
+        "streams": cfg.streams,
+        "delivered": oc.delivered,
+        "reason": oc.reason,
+        "t_land_s": s.get("t_land_s"),
+        "r_final_m": s.get("r_final_m"),
+        "v_rel_final_mps": s.get("v_rel_final_mps"),
+        "landing_angle_error_deg": s.get("landing_angle_error_deg"),
+        "link_error_deg": s.get("link_error_deg"),
+        "los_error_deg": s.get("los_error_deg"),
+        "touchdown_range_m": (s.get("terminal") or {}).get("touchdown_range_m"),
+        "link_length_max_error_m": s.get("link_length_max_error_m"),
+        "traffic": traffic,
+    }
+
+
+def _fmt(x: Any, f: str = ".3f") -> str:
+    return "n/a" if x is None else format(x, f)
+
+
+def report(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        f"{'case':<10} {'setting':<14} {'rx B/s':>8} {'tx B/s':>8} {'radio':>6}  "
+        f"{'delivered':<9} {'t_land':>7} {'r':>7} {'v_rel':>6} {'angle':>6} {'link':>6} "
+        f"{'touch':>6}"
+    ]
+    for r in rows:
+        t = r["traffic"] or {}
+        rx = (t.get("received") or {}).get("bytes_per_s")
+        tx = (t.get("sent") or {}).get("bytes_per_s")
+        frac = t.get("radio_fraction")
+        lines.append(
+            f"{r['case']:<10} {r['setting']:<14} {_fmt(rx, '.0f'):>8} {_fmt(tx, '.0f'):>8} "
+            f"{_fmt(None if frac is None else 100 * frac, '.0f'):>5}%  "
+            f"{r['delivered']!s:<9} {_fmt(r['t_land_s'], '.2f'):>7} "
+            f"{_fmt(r['r_final_m'], '.3f'):>7} {_fmt(r['v_rel_final_mps']):>6} "
+            f"{_fmt(r['landing_angle_error_deg'], '.2f'):>6} {_fmt(r['link_error_deg'], '.2f'):>6} "
+            f"{_fmt(r['touchdown_range_m']):>6}"
+        )
+    lines.append("per message type (bytes/s, both vehicles; received | sent):")
+    for r in rows:
+        t = r["traffic"]
+        if not t:
+            continue
+        rx = ", ".join(
+            f"{k} {v['bytes_per_s']:.0f} ({v['frames_per_s']:.0f}/s)"
+            for k, v in t["received"]["by_type"].items()
+        )
+        tx = ", ".join(
+            f"{k} {v['bytes_per_s']:.0f} ({v['frames_per_s']:.0f}/s)"
+            for k, v in t["sent"]["by_type"].items()
+        )
+        lines.append(f"  {r['case']} {r['setting']}: {rx} | {tx}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.radio", description=__doc__)
+    ap.add_argument("--case", action="append", choices=sorted(SCENARIOS), default=None)
+    ap.add_argument("--setting", action="append", choices=sorted(SETTINGS), default=None)
+    ap.add_argument("--runs", default="runs/radio", help="flight outputs go here")
+    ap.add_argument("--out", help="write the results as JSON")
+    args = ap.parse_args(argv)
+    rows = []
+    for case_name in args.case or ["thetaL-90"]:
+        for setting in args.setting or list(SETTINGS):
+            rows.append(fly_one(case_name, setting, Path(args.runs)))
+            print(report(rows[-1:]).splitlines()[1], flush=True)
+    print(report(rows))
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=2), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
