@@ -27,11 +27,11 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from bridge.cli import build_parser
-from bridge.cmd_demo import VEHICLE_PARAMS
-from bridge.cmd_fly import fly, load_case, mission_config, open_links
 from bridge.links import Traffic
-from bridge.procs import free_port, start_emulator, start_platform
+from tandem_cli.cli import build_parser
+from tandem_cli.cmd_demo import VEHICLE_PARAMS
+from tandem_cli.cmd_fly import fly, load_case, mission_config, open_links
+from tandem_cli.procs import free_port, start_emulator, start_platform
 
 RADIO_BYTES_PER_S = 57_600 / 10  # 8N1: 10 bits on the wire per byte
 SCENARIOS = {

@@ -32,7 +32,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim_autopilot.signing import frame_info
+from mavwire.signing import frame_info
 
 LOOPBACK = "127.0.0.1"
 Addr = tuple[str, int]

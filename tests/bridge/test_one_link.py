@@ -15,11 +15,11 @@ import time
 import pytest
 from bridge_helpers import MANEUVERING, STATIONARY, at_time, case_of, cli_args, fly_in_process
 
-from bridge.cmd_demo import fly_emulated
 from bridge.links import SharedLink
-from bridge.procs import ROOT, free_port
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from sim_autopilot.router import Router, VehicleSide
+from tandem_cli.cmd_demo import fly_emulated
+from tandem_cli.procs import ROOT, free_port
 
 HOLD = (4, 3)
 
@@ -112,7 +112,7 @@ def test_same_id_twice_is_refused():
     link.close()
     # and on the command line, before anything is opened
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    argv = [sys.executable, "-m", "bridge.cli", "fly", "--link", "udpin:127.0.0.1:1"]
+    argv = [sys.executable, "-m", "tandem_cli.cli", "fly", "--link", "udpin:127.0.0.1:1"]
     r = subprocess.run(
         [*argv, "--a-sysid", "4", "--b-sysid", "4"],
         cwd=ROOT, capture_output=True, text=True, env=env, timeout=60,
