@@ -22,12 +22,10 @@ import argparse
 import json
 import socket
 import sys
-import time
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from bridge.links import Traffic
+from bridge.links import TrafficSnapshot
 from tandem_cli.cli import build_parser
 from tandem_cli.cmd_demo import VEHICLE_PARAMS
 from tandem_cli.cmd_fly import fly, load_case, mission_config, open_links
@@ -47,35 +45,6 @@ SETTINGS: dict[str, list[str]] = {
 }
 
 
-def _snapshot(t: Traffic) -> dict[str, Counter[str]]:
-    return {
-        "rx_bytes": Counter(t.rx_bytes),
-        "rx_frames": Counter(t.rx_frames),
-        "tx_bytes": Counter(t.tx_bytes),
-        "tx_frames": Counter(t.tx_frames),
-        "t": Counter({"t": time.monotonic()}),  # type: ignore[dict-item]
-    }
-
-
-def _rates(a: dict[str, Counter[str]], b: dict[str, Counter[str]]) -> dict[str, Any]:
-    dt = b["t"]["t"] - a["t"]["t"]
-    out: dict[str, Any] = {"seconds": dt}
-    for d, key in (("received", "rx"), ("sent", "tx")):
-        by = b[f"{key}_bytes"] - a[f"{key}_bytes"]
-        fr = b[f"{key}_frames"] - a[f"{key}_frames"]
-        out[d] = {
-            "bytes_per_s": sum(by.values()) / dt,
-            "by_type": {
-                k: {"bytes_per_s": by[k] / dt, "frames_per_s": fr[k] / dt}
-                for k in sorted(by, key=lambda k: -by[k])
-            },
-        }
-    total = out["received"]["bytes_per_s"] + out["sent"]["bytes_per_s"]
-    out["total_bytes_per_s"] = total
-    out["radio_fraction"] = total / RADIO_BYTES_PER_S
-    return out
-
-
 def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
     """One real-time one-link flight of `case_name` with `setting`; traffic and landing."""
     scenario = SCENARIOS[case_name]
@@ -86,13 +55,13 @@ def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     port, zp = free_port(), free_port(socket.SOCK_STREAM)
     link_a, link_b = open_links(None, None, f"udpin:127.0.0.1:{port}", (1, 2))
-    marks: dict[str, dict[str, Counter[str]]] = {}
+    marks: dict[str, TrafficSnapshot] = {}
 
     def log(line: str) -> None:
         if "-> GUIDANCE" in line:
-            marks["start"] = _snapshot(link_a.traffic)
+            marks["start"] = link_a.traffic.snapshot()
         elif "-> TERMINAL" in line or "-> HOLD" in line:
-            marks.setdefault("end", _snapshot(link_a.traffic))
+            marks.setdefault("end", link_a.traffic.snapshot())
 
     helpers = []
     try:
@@ -111,7 +80,9 @@ def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
         for h in reversed(helpers):
             h.stop()
     s = oc.summary
-    traffic = _rates(marks["start"], marks["end"]) if "end" in marks else None
+    traffic = marks["start"].rates_to(marks["end"]) if "end" in marks else None
+    if traffic is not None:
+        traffic["radio_fraction"] = traffic["total_bytes_per_s"] / RADIO_BYTES_PER_S
     return {
         "case": case_name,
         "setting": setting,

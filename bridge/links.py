@@ -699,21 +699,48 @@ class Traffic:
             self.rx_bytes[t] += len(msg.get_msgbuf())
         self.rx_frames[t] += 1
 
+    def snapshot(self) -> TrafficSnapshot:
+        """The counts so far, to measure a phase (`TrafficSnapshot.rates_to`)."""
+        return TrafficSnapshot(
+            time.monotonic(),
+            Counter(self.rx_bytes),
+            Counter(self.rx_frames),
+            Counter(self.tx_bytes),
+            Counter(self.tx_frames),
+        )
+
     def as_dict(self) -> dict[str, Any]:
         """Per type and in total: bytes/s and frames/s received and sent since `reset`."""
-        dt = max(1e-9, time.monotonic() - self.t0)
+        zero = TrafficSnapshot(self.t0, Counter(), Counter(), Counter(), Counter())
+        return zero.rates_to(self.snapshot())
+
+
+@dataclass(frozen=True)
+class TrafficSnapshot:
+    t: float
+    rx_bytes: Counter[str]
+    rx_frames: Counter[str]
+    tx_bytes: Counter[str]
+    tx_frames: Counter[str]
+
+    def rates_to(self, later: TrafficSnapshot) -> dict[str, Any]:
+        """Bytes/s and frames/s per type, received and sent, from this snapshot to `later`."""
+        dt = max(1e-9, later.t - self.t)
 
         def rates(b: Counter[str], f: Counter[str]) -> dict[str, Any]:
             per = {
-                t: {"bytes_per_s": b[t] / dt, "frames_per_s": f[t] / dt}
-                for t in sorted(b, key=lambda k: -b[k])
+                k: {"bytes_per_s": b[k] / dt, "frames_per_s": f[k] / dt}
+                for k in sorted(b, key=lambda k: -b[k])
             }
             return {"bytes_per_s": sum(b.values()) / dt, "by_type": per}
 
+        rx = rates(later.rx_bytes - self.rx_bytes, later.rx_frames - self.rx_frames)
+        tx = rates(later.tx_bytes - self.tx_bytes, later.tx_frames - self.tx_frames)
         return {
             "seconds": dt,
-            "received": rates(self.rx_bytes, self.rx_frames),
-            "sent": rates(self.tx_bytes, self.tx_frames),
+            "received": rx,
+            "sent": tx,
+            "total_bytes_per_s": rx["bytes_per_s"] + tx["bytes_per_s"],
         }
 
 
@@ -1020,6 +1047,15 @@ UNUSED_STREAMS = (
     mavlink.MAVLINK_MSG_ID_VIBRATION,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
     mavlink.MAVLINK_MSG_ID_TIMESYNC,
+    mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR,
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+    mavlink.MAVLINK_MSG_ID_OPEN_DRONE_ID_LOCATION,
+    mavlink.MAVLINK_MSG_ID_OPEN_DRONE_ID_SYSTEM,
+    8,  # LINK_NODE_STATUS (development dialect; PX4 v1.16 streams it)
+    380,  # TIME_ESTIMATE_TO_TARGET
+    411,  # CURRENT_EVENT_SEQUENCE
+    436,  # CURRENT_MODE
 )
 
 
@@ -1050,7 +1086,8 @@ def configure_streams(
             res = link.command(
                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(mid), -1.0), timeout=1.0, tick=tick
             )
-        out[mavlink.mavlink_map[mid].msgname] = res.value
+        known = mavlink.mavlink_map.get(mid)
+        out[known.msgname if known is not None else f"id {mid}"] = res.value
     return out
 
 

@@ -1,0 +1,124 @@
+"""Two real PX4 vehicles behind our router (sim_autopilot.router), flown through one UDP
+connection: discovery finds both system ids, each vehicle's telemetry reaches its own link,
+both switch to OFFBOARD, arm and take off through the one link, and the mission's hold is
+commanded and confirmed by each vehicle's own heartbeat (SIH ground truth: both airborne).
+Once with PX4's default streams and 100 Hz setpoints, once with the radio setting (20 Hz
+setpoints and LOCAL_POSITION_NED, every unused stream off): the guidance phase's traffic
+on the one link is measured (printed), and the radio setting must fit 57,600 baud.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+
+import pytest
+
+from bridge.links import SharedLink, TrafficSnapshot
+from bridge.platform import PlatformFeed, open_session
+from bridge.service import Mission, MissionConfig
+from guidance.scenarios import load_scenario
+from sim_autopilot.platform_sim import PlatformPublisher, Profile
+from sim_autopilot.router import Router, px4_sitl
+from tandem_cli.procs import free_port
+
+HOLD_MAIN = 4  # PX4 AUTO main mode (Hold is AUTO.LOITER)
+RADIO_BYTES_PER_S = 5760.0  # 57,600 baud, 8N1
+
+
+@pytest.mark.parametrize(("streams", "setpoint_rate"), [("all", None), ("minimal", 20.0)])
+def test_two_px4_through_one_link(
+    px4_factory, px4_instances, tmp_path, streams, setpoint_rate
+) -> None:
+    sitl = px4_factory([(0.0, 0.0), (0.0, 2.0)], params={"COM_OBL_RC_ACT": 5})
+    sysids = tuple(n + 1 for n in px4_instances)  # PX4 instance N is MAV_SYS_ID N + 1
+    case = load_scenario("scenarios/px4-stationary.toml").case("thetaL-90")
+    ground, zp = free_port(), free_port(socket.SOCK_STREAM)
+    shared = SharedLink(f"udpin:127.0.0.1:{ground}")
+    links = (shared.vehicle("A", sysids[0]), shared.vehicle("B", sysids[1]))
+    bridge_session = open_session([f"tcp/127.0.0.1:{zp}"], [])
+    pub_session = open_session([], [f"tcp/127.0.0.1:{zp}"])
+    pub = PlatformPublisher(pub_session, Profile.from_case(case), "tandem/platform/state", 50.0)
+    threading.Thread(target=pub.run_realtime, daemon=True).start()
+    feed = PlatformFeed(bridge_session)
+    cfg = MissionConfig(
+        case=case, lockstep=False, end="hold", altitude_m=4.0, t_max_s=4.0,
+        set_failsafe_hold=True, connect_timeout_s=20.0, streams=streams,
+        setpoint_rate_hz=setpoint_rate,
+    )  # fmt: skip
+    marks: dict[str, TrafficSnapshot] = {}
+
+    def log(line: str) -> None:
+        print(line)
+        if "-> TAKEOFF" in line or "-> GUIDANCE" in line:
+            marks["start"] = shared.traffic.snapshot()  # streams set, setpoints flowing
+        elif "-> HOLD" in line:
+            marks.setdefault("end", shared.traffic.snapshot())
+
+    router = Router([px4_sitl(n) for n in px4_instances], 0, ground).start()
+    try:
+        oc = Mission(cfg, *links, feed, tmp_path, None, None, log=log).run()
+        truth = [sitl.truth.latest(i) for i in (0, 1)]
+        for link in links:
+            link.on_message = None  # the mission's logs are closed
+        t_end = time.monotonic() + 1.0  # the hold settles; the modes PX4 itself reports
+        while time.monotonic() < t_end:
+            shared.poll()
+            time.sleep(0.02)
+        modes = [link.mode for link in links]
+    finally:
+        router_counts = router.counters()
+        router.stop()
+        pub.stop()
+        feed.close()
+        pub_session.close()
+        bridge_session.close()
+        shared.close()
+    s = oc.summary
+    texts = [e["text"] for e in s["events"]]
+    # discovery listed both ids, each an autopilot on component 1, nobody else
+    listing = next(t for t in texts if t.startswith("one link"))
+    for sid in sysids:
+        assert f"system {sid} component 1 (PX4" in listing, listing
+    assert f"A: system {sysids[0]}," in " ".join(texts) and f"B: system {sysids[1]}," in " ".join(
+        texts
+    )
+    # the router saw each PX4 on its own side and sent targeted frames to one side only
+    systems = router_counts["systems"]  # (PX4 also forwards its GCS link's other systems)
+    assert systems[str(sysids[0])] == 0 and systems[str(sysids[1])] == 1, router_counts
+    assert int(router_counts["up_frames"].get("0", 0)) > 100, router_counts
+    assert int(router_counts["up_frames"].get("1", 0)) > 100, router_counts
+    # each vehicle's telemetry went to its own link: two boot clocks, two positions 2 m apart
+    last: dict[str, dict] = {}
+    for line in (tmp_path / "telemetry.jsonl").read_text().splitlines():
+        rec = json.loads(line)
+        if rec["mavpackettype"] == "LOCAL_POSITION_NED":
+            last[rec["vehicle"]] = rec
+    assert set(last) == {"A", "B"}
+    # through the one link: both OFFBOARD, both armed, both climbed to the mission height
+    assert "both in OFFBOARD" in texts, texts
+    assert "ARM -> TAKEOFF: both armed" in texts, texts
+    for t in truth:  # SIH ground truth, not the vehicles' own estimates: both airborne
+        assert t is not None and -t.ned[2] > 1.0, t
+    # the mission ended in a commanded hold, confirmed by each vehicle's own heartbeat
+    assert oc.state in ("ABORTED", "HOLD"), oc.reason
+    assert s["safety"]["hold_confirmed"] == {"A": True, "B": True}, s["safety"]
+    for m in modes:
+        assert m is not None and m[0] == HOLD_MAIN, modes
+    traffic = marks["start"].rates_to(marks["end"])  # the guidance phase (take-off: stretched)
+    got = {k: round(v["bytes_per_s"]) for k, v in traffic["received"]["by_type"].items()}
+    sent = {k: round(v["bytes_per_s"]) for k, v in traffic["sent"]["by_type"].items()}
+    total = traffic["total_bytes_per_s"]
+    print(
+        f"one-link PX4 traffic, streams {streams}, setpoints {setpoint_rate or 100} Hz "
+        f"[bytes/s over {traffic['seconds']:.1f} s]: total {total:.0f} "
+        f"({100 * total / RADIO_BYTES_PER_S:.0f} % of 57,600 baud); received {got}; sent {sent}"
+    )
+    lpn = traffic["received"]["by_type"]["LOCAL_POSITION_NED"]["frames_per_s"]
+    spt = traffic["sent"]["by_type"]["SET_POSITION_TARGET_LOCAL_NED"]["frames_per_s"]
+    rate = setpoint_rate or cfg.rate_hz
+    assert 1.6 * rate < lpn < 2.4 * rate and 1.6 * rate < spt < 2.2 * rate, (lpn, spt)
+    if streams == "minimal":
+        assert total < 0.9 * RADIO_BYTES_PER_S, traffic
