@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks import singlestep
 from guidance import montecarlo as mc
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.controller import Guidance, Plan, decide
@@ -93,6 +94,7 @@ def bench_single_step(calls: int) -> dict[str, Any]:
             fn()
             ns[i] = clock() - t0
         out[name] = _stats_us(ns)
+    out["vs_c"] = singlestep.bench(g, (p_a, v_a, p_b, v_b, ini.p_p, ini.v_p), args, decide, calls)
     return out
 
 
@@ -216,14 +218,31 @@ def _table(r: dict[str, Any]) -> str:
     lines = []
     st = r["single_step"]
     for name, s in st.items():
+        if name == "vs_c":
+            continue
         lines.append(
             f"single-state {name:14s} mean {s['mean_us']:8.1f} us  p50 {s['p50_us']:8.1f}  "
             f"p99 {s['p99_us']:8.1f}  max {s['max_us']:9.1f}  ({s['calls']} calls)"
         )
+    vc = st["vs_c"]
+    c_us = vc["us"].get("C")
+    lines.append(f"single-state step, {vc['clock']} ({vc['rounds']} rounds):")
+    for name, us in vc["us"].items():
+        ratio = f"{us / c_us:7.1f}x C" if c_us else ""
+        lines.append(f"  {name:14s} {us:9.3f} us  {ratio}")
+    for name, note in vc["notes"].items():
+        lines.append(f"  {name:14s} {note}")
+    if c_us:
+        lines.append(f"  C results equal to the Python step: {vc['c_equal_results']}")
     for n, b in r["batch"].items():
+        ratio = (
+            f" ({b['sim_per_run_step_us'] / c_us:.1f}x / {b['decide_per_run_us'] / c_us:.1f}x C)"
+            if c_us
+            else ""
+        )
         lines.append(
             f"batch N = {int(n):6d}: simulator {b['sim_per_run_step_us']:7.3f} us/run-step"
-            f", decide {b['decide_per_run_us']:7.3f} us/run"
+            f", decide {b['decide_per_run_us']:7.3f} us/run{ratio}"
         )
     for w, row in r["montecarlo"].items():
         c1, c2 = row["case1"], row["case2"]

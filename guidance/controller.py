@@ -1,7 +1,9 @@
 """One guidance cycle: engagement -> laws -> limits -> allocation.
 
-`decide` is the single implementation used by the reference simulator (a batch of runs,
-numpy arrays of shape (N,)) and by the real-time loop (0-d arrays, through `Guidance`).
+`decide` is the implementation used by the reference simulator (a batch of runs, numpy
+arrays of shape (N,)); it also runs on plain floats. The real-time loop (`Guidance`) runs
+`guidance.scalar_step.step`, the same cycle specialised to plain floats (about 6x cheaper
+per call; tests hold the two equal field by field).
 Inputs are in the paper frame (X = North, Y = East); SI units and radians. Outputs are the
 commanded and the applied (limited) accelerations of U, the link and both UAVs.
 """
@@ -14,11 +16,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from guidance.allocation import equivalent_agent_xy, uav_accelerations_xy
+from guidance.allocation import uav_accelerations_xy
 from guidance.baseline import BaselineLaw
 from guidance.engagement import from_los, relative_state, to_los, wrap
 from guidance.laws import LawSet, update_range_bias
 from guidance.limits import SCHEMES, Envelope, limit_rate, limit_speed
+from guidance.scalar_step import kernel_params
+from guidance.scalar_step import step as scalar_step
 from guidance.scenarios import Case
 from guidance.xp import ops
 
@@ -206,7 +210,8 @@ class Guidance:
     """The real-time guidance: UAV and platform states in, UAV accelerations out.
 
     Stateful only for the integral of the smooth maneuvering range channel. Raises
-    ValueError for non-finite or malformed input (the caller must then hold).
+    ValueError for non-finite or malformed input (the caller must then hold). The cycle is
+    `guidance.scalar_step.step`, the plain-float specialisation of `decide` (tested equal).
     """
 
     def __init__(self, case: Case, dt: float | None = None) -> None:
@@ -214,6 +219,7 @@ class Guidance:
         self.plan = Plan.from_case(case, dt)
         self.bias = 0.0
         self.theta_d = case.theta_d
+        self._params = kernel_params(self.plan)
 
     def step(
         self,
@@ -225,20 +231,31 @@ class Guidance:
         v_p: np.ndarray,
     ) -> Command:
         """One cycle from measured states (paper frame)."""
-        (xa, ya), (vxa, vya) = _finite2("p_a", p_a), _finite2("v_a", v_a)
-        (xb, yb), (vxb, vyb) = _finite2("p_b", p_b), _finite2("v_b", v_b)
-        (xp, yp), (vxp, vyp) = _finite2("p_p", p_p), _finite2("v_p", v_p)
+        try:  # the fast path: six 2-vectors of finite numbers, one finiteness test
+            xa, ya = p_a.tolist() if type(p_a) is np.ndarray else p_a
+            vxa, vya = v_a.tolist() if type(v_a) is np.ndarray else v_a
+            xb, yb = p_b.tolist() if type(p_b) is np.ndarray else p_b
+            vxb, vyb = v_b.tolist() if type(v_b) is np.ndarray else v_b
+            xp, yp = p_p.tolist() if type(p_p) is np.ndarray else p_p
+            vxp, vyp = v_p.tolist() if type(v_p) is np.ndarray else v_p
+            ok = math.isfinite(xa + ya + vxa + vya + xb + yb + vxb + vyb + xp + yp + vxp + vyp)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:  # name the field (or go on: a finite sum that overflowed)
+            (xa, ya), (vxa, vya) = _finite2("p_a", p_a), _finite2("v_a", v_a)
+            (xb, yb), (vxb, vyb) = _finite2("p_b", p_b), _finite2("v_b", v_b)
+            (xp, yp), (vxp, vyp) = _finite2("p_p", p_p), _finite2("v_p", v_p)
         if not math.hypot(xa - xb, ya - yb) > 0.0:
             raise ValueError("p_a, p_b: the two UAVs must not coincide")
-        xu, yu, vxu, vyu, xi, omega, _ = equivalent_agent_xy(
-            xa, ya, vxa, vya, xb, yb, vxb, vyb, self.plan.sigma
-        )
-        if math.hypot(xp - xu, yp - yu) <= 0.0:
+        out = scalar_step(
+            self._params, xa, ya, vxa, vya, xb, yb, vxb, vyb, xp, yp, vxp, vyp,
+            self.theta_d, self.bias,
+        )  # fmt: skip
+        if out[0] <= 0.0:  # r
             raise ValueError("p_p: range is zero; the laws are singular at r = 0")
-        d = decide(
-            self.plan, xu, yu, vxu, vyu, xi, omega, xp, yp, vxp, vyp, self.theta_d, self.bias
-        )
-        if not all(math.isfinite(c) for c in (*d.a_a, *d.a_b)):
+        if not math.isfinite(out[20] + out[21] + out[22] + out[23]):
             raise ValueError("guidance produced a non-finite command")
-        self.bias = float(d.bias_next)
-        return Command(a_a=np.asarray(d.a_a), a_b=np.asarray(d.a_b), decision=d)
+        self.bias = out[24]
+        a_a, a_b = np.array(out[20:22]), np.array(out[22:24])
+        d = tuple.__new__(Decision, (*out[:20], a_a, a_b, *out[24:]))
+        return Command(a_a, a_b, d)
