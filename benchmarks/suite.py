@@ -18,6 +18,7 @@ Targets (issue 3): Monte Carlo >= 20x faster than (4); batch per run-step at 10,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks import singlestep
+from guidance import cluster
 from guidance import montecarlo as mc
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.controller import Guidance, Plan, decide
@@ -146,26 +148,48 @@ def bench_batch(sizes: tuple[int, ...]) -> dict[str, Any]:
 
 
 def bench_montecarlo(workers: tuple[int, ...]) -> dict[str, Any]:
-    """Wall time of both paper cases (500 runs each, paper law) per worker count."""
+    """Wall time of both paper cases (500 runs each, paper law): in-process (key "1") and on
+    a Dask LocalCluster of each worker count (key "dask-N"; cluster start not timed), or on
+    a process pool where dask is not installed ("pool-N"). Throughput in runs/s."""
     out: dict[str, Any] = {}
-    for w in workers:
-        row: dict[str, Any] = {}
+    for w in (1, *workers):
+        inproc = w == 1 and "1" not in out
+        key = "1" if inproc else (f"dask-{w}" if cluster.have_dask() else f"pool-{w}")
+        if key in out:
+            continue
+        row: dict[str, Any] = {"workers": w}
         total = 0.0
-        for name, path in SPECS.items():
-            spec = mc.load_montecarlo_spec(path)
-            t0 = time.perf_counter()
-            res = mc.run_montecarlo(spec, workers=w)
-            wall = time.perf_counter() - t0
-            s = mc.summarise(res, wall)
-            row[name] = {
-                "runs": spec.runs,
-                "wall_s": wall,
-                "succeeded": s["success"]["succeeded"],
-                "runs_per_s": spec.runs / wall,
-            }
-            total += wall
+        with contextlib.ExitStack() as stack:
+            sched = None
+            if not inproc and cluster.have_dask():
+                from distributed import LocalCluster
+
+                lc = stack.enter_context(
+                    LocalCluster(
+                        n_workers=w,
+                        threads_per_worker=1,
+                        host="127.0.0.1",
+                        dashboard_address=None,
+                        silence_logs=40,
+                    )
+                )
+                sched = lc.scheduler_address
+            for name, path in SPECS.items():
+                spec = mc.load_montecarlo_spec(path)
+                t0 = time.perf_counter()
+                res = mc.run_montecarlo(spec, workers=w, scheduler=sched)
+                wall = time.perf_counter() - t0
+                s = mc.summarise(res, wall)
+                row[name] = {
+                    "runs": spec.runs,
+                    "wall_s": wall,
+                    "succeeded": s["success"]["succeeded"],
+                    "runs_per_s": spec.runs / wall,
+                }
+                total += wall
         row["total_s"] = total
-        out[str(w)] = row
+        row["runs_per_s"] = sum(row[n]["runs"] for n in SPECS) / total
+        out[key] = row
     return out
 
 
@@ -246,9 +270,11 @@ def _table(r: dict[str, Any]) -> str:
         )
     for w, row in r["montecarlo"].items():
         c1, c2 = row["case1"], row["case2"]
+        where = "in-process" if w == "1" else w.replace("-", ", ") + " workers"
         lines.append(
-            f"Monte Carlo, {w} worker(s): case1 {c1['wall_s']:6.1f} s ({c1['succeeded']}/500), "
-            f"case2 {c2['wall_s']:6.1f} s ({c2['succeeded']}/500), total {row['total_s']:6.1f} s"
+            f"Monte Carlo {where:18s}: case1 {c1['wall_s']:6.1f} s ({c1['succeeded']}/500), "
+            f"case2 {c2['wall_s']:6.1f} s ({c2['succeeded']}/500), total {row['total_s']:6.1f} s,"
+            f" {row['runs_per_s']:6.1f} runs/s"
         )
     sq = r["sequential"]
     est = f" (estimated from {sq['runs_timed']} runs)" if sq["estimated"] else ""
@@ -271,6 +297,11 @@ def _table(r: dict[str, Any]) -> str:
         f"(2 workers), {t['mc_speedup_1_worker']:.1f}x (1 worker) -> "
         f"{'met' if t['mc_speedup_met'] else 'NOT met'}"
     )
+    if "dask_scaling_2" in t:
+        lines.append(
+            f"target Dask 2 workers >= 0.8 x 2 x 1 worker: {t['dask_scaling_2']:.2f}x the "
+            f"1-worker throughput -> {'met' if t['dask_scaling_met'] else 'NOT met'}"
+        )
     lines.append(
         f"target batch run-step at 10k <= step/20: ratio {t['step_over_batch_10k']:.1f} "
         f"(Guidance.step / simulator run-step), {t['decide_over_batch_10k']:.1f} "
@@ -309,15 +340,19 @@ def main(argv: list[str] | None = None) -> int:
     r["single_step"] = bench_single_step(calls)
     print("batch cost per run-step ...", flush=True)
     r["batch"] = bench_batch(BATCH_SIZES)
-    print("Monte Carlo, both cases, 1 and 2 workers ...", flush=True)
-    r["montecarlo"] = bench_montecarlo((1, 2))
+    n_cpu = os.cpu_count() or 1
+    counts = tuple(sorted({1, 2, n_cpu}))
+    print(f"Monte Carlo, both cases, in-process and on {counts} workers ...", flush=True)
+    r["montecarlo"] = bench_montecarlo(counts)
     print("the same 1,000 runs one after another ...", flush=True)
     r["sequential"] = bench_sequential(20 if args.quick else 1)
     if study_runs > 0:
         print(f"{study_runs}-run study ...", flush=True)
         r["study"] = bench_study(study_runs, 2)
     seq = r["sequential"]["wall_s"]
-    mc1, mc2 = r["montecarlo"]["1"]["total_s"], r["montecarlo"]["2"]["total_s"]
+    mcs = r["montecarlo"]
+    pre = "dask" if "dask-2" in mcs else "pool"
+    mc1, mc2 = mcs["1"]["total_s"], mcs[f"{pre}-2"]["total_s"]
     big = r["batch"][str(BATCH_SIZES[-1])]
     r["targets"] = {
         "mc_speedup_1_worker": seq / mc1,
@@ -330,6 +365,10 @@ def main(argv: list[str] | None = None) -> int:
         "batch_ratio_met": r["single_step"]["Guidance.step"]["mean_us"] / big["sim_per_run_step_us"]
         >= 20.0,
     }
+    if pre == "dask":
+        scale = mcs["dask-2"]["runs_per_s"] / mcs["dask-1"]["runs_per_s"]
+        r["targets"]["dask_scaling_2"] = scale
+        r["targets"]["dask_scaling_met"] = scale >= 1.6
     r["wall_s"] = time.perf_counter() - t_all
     print()
     print(_table(r))

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from bridge.outputs import OutputExistsError, run_dir, write_json
+from guidance.cluster import SCHEDULER_HELP, ClusterError, describe
 from guidance.laws import LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runs", type=int, help="number of runs (default: the spec's)")
     p.add_argument("--seed", type=int, help="base seed (default: the spec's)")
     p.add_argument("--law", choices=LAWS, help="override the spec's law")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes (default: one per core)")  # fmt: skip
+    p.add_argument("--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP)
     p.add_argument("--out", help="output directory (default runs/<timestamp>/)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -46,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--tune", action="store_true", help="rerun the baseline grid search first")
     c.add_argument("--write-gains", help="with --tune: also write the tuned gains here")
     c.add_argument("--workers", type=int, default=2, help="worker processes for --tune")
+    c.add_argument("--scheduler", metavar="ADDRESS", help="with --tune: " + SCHEDULER_HELP)
     c.add_argument("--out", help="output directory (default runs/<timestamp>/)")
     c.add_argument("--force", action="store_true", help="write into a non-empty --out")
     c.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -105,10 +110,14 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     except (MonteCarloError, OutputExistsError, ValueError) as exc:
         return _err("montecarlo", exc)
     print(f"{spec.name}: {spec.description}")
-    print(f"law {spec.law}, {spec.runs} runs, seed {spec.seed}, {args.workers} worker(s) -> {out}")
+    where = describe(args.workers, args.scheduler)
+    print(f"law {spec.law}, {spec.runs} runs, seed {spec.seed}, on {where} -> {out}")
     t0 = time.perf_counter()
-    with tqdm(total=spec.runs, unit="run", disable=args.no_progress, smoothing=0.0) as bar:
-        result = run_montecarlo(spec, workers=args.workers, progress=bar.update)
+    try:
+        with tqdm(total=spec.runs, unit="run", disable=args.no_progress, smoothing=0.0) as bar:
+            result = run_montecarlo(spec, args.workers, bar.update, args.scheduler)
+    except ClusterError as exc:
+        return _err("montecarlo", exc)
     wall = time.perf_counter() - t0
     summary = summarise(result, wall)
     # tables and JSON first, so a plotting failure loses nothing
@@ -184,7 +193,10 @@ def run_compare_cmd(args: argparse.Namespace) -> int:
         if args.tune:
             print("tuning the baseline (grid search, SPEC section 6) ...")
             tuned = compare.tune_baseline(
-                scenario, workers=args.workers, progress=lambda msg: print("  " + msg)
+                scenario,
+                workers=args.workers,
+                progress=lambda msg: print("  " + msg),
+                scheduler=args.scheduler,
             )
             text = compare.gains_toml(tuned)
             (out / "baseline-gains.toml").write_text(text, encoding="utf-8")
@@ -195,7 +207,7 @@ def run_compare_cmd(args: argparse.Namespace) -> int:
             print(f"tuned: {gains}")
         else:
             gains = compare.load_gains(args.gains)
-    except (ScenarioError, OutputExistsError, ValueError) as exc:
+    except (ScenarioError, OutputExistsError, ValueError, ClusterError) as exc:
         return _err("compare", exc)
     result = compare.run_comparison(scenario, gains)
     rows = compare.metric_rows(result)

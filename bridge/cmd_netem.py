@@ -38,6 +38,7 @@ from bridge.netem import (
     loopback_addr,
     msg_id,
 )
+from guidance.cluster import SCHEDULER_HELP, ClusterError, describe
 
 
 class NetemArgsError(ValueError):
@@ -58,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--sweep-fast", action="store_true", help="only the 2-cell fast grid")
     w.add_argument("--sweep-out", default="runs/sweep", help="output directory")
     w.add_argument("--jobs", type=int, default=2, help="missions flown at once (default 2)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP)
     p.set_defaults(func=run)
 
 
@@ -326,10 +328,16 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
               f"dup/reorder {'on' if row['dup_reorder'] else 'off'}: {row['result']} "
               f"({row.get('reason', '')}) {row.get('wall_s', '-')} s", flush=True)  # fmt: skip
 
-    rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show)
+    print(f"sweep of {len(cells)} cells on {describe(args.jobs, args.scheduler)}", flush=True)
+    try:
+        rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show,
+                         scheduler=args.scheduler)  # fmt: skip
+    except ClusterError as exc:
+        print(f"tandem netem: --{exc}", file=sys.stderr)
+        return 2
     wall = time.monotonic() - t0
     meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
-            "jobs": args.jobs}  # fmt: skip
+            "jobs": args.jobs, "scheduler": args.scheduler}  # fmt: skip
     paths = write_reports(rows, out, meta)
     print(paths["md"].read_text())
     print(f"DONE sweep of {len(rows)} runs in {wall:.0f} s wall ({args.jobs} jobs): "

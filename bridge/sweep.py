@@ -40,15 +40,14 @@ import math
 import socket
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from bridge.links import HOLD, AutopilotLink
 from bridge.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
 from bridge.procs import free_port
+from guidance.cluster import Engine
 
 LOSSES = (0.0, 0.05, 0.10, 0.20, 0.30)
 JITTERS_MS = (0.0, 20.0, 50.0, 100.0)
@@ -238,26 +237,22 @@ def run_sweep(
     jobs: int = 2,
     missions: tuple[tuple[str, str], ...] = MISSIONS,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    scheduler: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Every mission in every cell (`jobs` processes); rows in grid order."""
+    """Every mission in every cell, `jobs` at once (`guidance.cluster.Engine`: local
+    processes, a Dask LocalCluster, or the Dask cluster at `scheduler`); rows in grid order.
+    On a remote cluster each mission runs, and writes its run directory, on its worker.
+    """
     work = []
     for k, cell in enumerate(cells):
         for scenario, case_name in missions:
             d = out / "runs" / f"{k:02d}_{case_name}"
             work.append((scenario, case_name, cell, seed, str(d)))
-    rows: list[dict[str, Any]] = []
-    if jobs <= 1:
-        for w in work:
-            rows.append(_job(w))
-            if progress:
-                progress(rows[-1])
-        return rows
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
-        for row in ex.map(_job, work):
-            rows.append(row)
-            if progress:
-                progress(row)
-    return rows
+    if not work:
+        return []
+    workers = min(jobs, len(work))
+    with Engine(workers, scheduler, spawn=True) as engine:
+        return engine.map(_job, work, done=(lambda _i, row: progress(row)) if progress else None)
 
 
 # -- reports ---------------------------------------------------------------------------

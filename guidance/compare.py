@@ -27,7 +27,6 @@ import math
 import time
 import tomllib
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from guidance.baseline import GAIN_RANGES, BaselineGains
+from guidance.cluster import Engine
 from guidance.metrics import EIGHT
 from guidance.montecarlo import draw, failure_reasons
 from guidance.scenarios import Case, Scenario
@@ -103,8 +103,9 @@ def evaluate(cases: list[Case], gains: BaselineGains, n_angles: int) -> dict[str
     }
 
 
-def _evaluate_task(task: tuple[list[Case], BaselineGains, int]) -> dict[str, Any]:
-    return evaluate(*task)
+def _evaluate_task(shared: tuple[list[Case], int], gains: BaselineGains) -> dict[str, Any]:
+    cases, n_angles = shared
+    return evaluate(cases, gains, n_angles)
 
 
 def _better(a: dict[str, Any], b: dict[str, Any] | None) -> bool:
@@ -140,8 +141,13 @@ def tune_baseline(
     scenario: Scenario,
     workers: int = 1,
     progress: Callable[[str], None] | None = None,
+    scheduler: str | None = None,
 ) -> TuneResult:
-    """The three-stage grid search of the module docstring (deterministic)."""
+    """The three-stage grid search of the module docstring (deterministic).
+
+    Each stage's grid runs on `guidance.cluster.Engine(workers, scheduler)`: the same
+    result in-process, on local workers or on a Dask cluster.
+    """
     for key, grid in (*GRID_RANGE.items(), *GRID_LOS.items()):
         lo, hi = GAIN_RANGES[key]
         if not all(lo <= v <= hi for v in grid):
@@ -155,8 +161,7 @@ def tune_baseline(
     current = {**START_LOS, "c1": 0.5, "k1": 0.2, "q1": 2.0}
     stages = (("range", GRID_RANGE), ("los", GRID_LOS), ("range", GRID_RANGE))
     seen: list[tuple[str, dict[str, float]]] = []
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
-    try:
+    with Engine(workers, scheduler) as engine:
         for stage, (name, grid) in enumerate(stages, start=1):
             keys = list(grid)
             fixed = {k: v for k, v in current.items() if k not in grid}
@@ -165,11 +170,8 @@ def tune_baseline(
             seen.append((name, fixed))
             combos = [dict(zip(keys, vals, strict=True)) for vals in
                       itertools.product(*grid.values())]  # fmt: skip
-            tasks = [(cases, BaselineGains(**{**current, **c}), len(angles)) for c in combos]
-            if pool is None:
-                scores = [_evaluate_task(t) for t in tasks]
-            else:
-                scores = list(pool.map(_evaluate_task, tasks, chunksize=4))
+            tasks = [BaselineGains(**{**current, **c}) for c in combos]
+            scores = engine.map(_evaluate_task, tasks, shared=(cases, len(angles)))
             stage_best = None
             for s in scores:
                 s["stage"] = stage
@@ -187,9 +189,6 @@ def tune_baseline(
                     f"stage {stage} ({name}): {ok}/{len(scores)} succeed; best "
                     f"{stage_best['gains']} mean t_land {stage_best['mean_t_land_s']:.2f} s"
                 )
-    finally:  # fmt: skip
-        if pool is not None:
-            pool.shutdown()
     assert best is not None
     return TuneResult(gains=BaselineGains(**best["gains"]), best=best, evaluated=evaluated,
                       wall_s=time.perf_counter() - t0)  # fmt: skip

@@ -41,13 +41,13 @@ import copy
 import math
 import tomllib
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from guidance.cluster import run_ordered
 from guidance.laws import LAWS
 from guidance.scenarios import TABLES, Case, ScenarioError, scenario_from_dict
 from guidance.sim import FLAGS, simulate_batch
@@ -352,34 +352,35 @@ def run_chunk(spec: MonteCarloSpec, indices: range, runs: int) -> list[RunRecord
     return out
 
 
+def _chunk_task(spec: MonteCarloSpec, task: tuple[range, int]) -> list[RunRecord]:
+    return run_chunk(spec, *task)
+
+
 def run_montecarlo(
     spec: MonteCarloSpec,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    scheduler: str | None = None,
 ) -> MonteCarloResult:
-    """Run every chunk of the study, in-process (workers = 1) or on a process pool.
+    """Run every chunk of the study where `guidance.cluster.run_tasks` says.
 
-    `progress(n)` is called with the number of runs of each finished chunk.
+    In-process (workers = 1), on `workers` local worker processes (a Dask LocalCluster
+    where dask.distributed is installed, else a process pool), or on the Dask cluster at
+    `scheduler`. `progress(n)` is called with the number of runs of each finished chunk.
+    The records are assembled in chunk order: the same result wherever it ran.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise MonteCarloError(f"workers: must be an integer >= 1 (got {workers!r})")
     parts = chunks(spec.runs, spec.chunk)
-    done: dict[int, list[RunRecord]] = {}
-    if workers == 1 or len(parts) == 1:
-        for j, idx in enumerate(parts):
-            done[j] = run_chunk(spec, idx, spec.runs)
-            if progress:
-                progress(len(idx))
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(parts))) as pool:
-            futures = {pool.submit(run_chunk, spec, idx, spec.runs): j for j, idx in
-                       enumerate(parts)}  # fmt: skip
-            for fut in as_completed(futures):
-                j = futures[fut]
-                done[j] = fut.result()
-                if progress:
-                    progress(len(parts[j]))
-    records = [r for j in range(len(parts)) for r in done[j]]
+    done = run_ordered(
+        _chunk_task,
+        [(idx, spec.runs) for idx in parts],
+        workers=workers,
+        scheduler=scheduler,
+        shared=spec,
+        done=(lambda j, _res: progress(len(parts[j]))) if progress else None,
+    )
+    records = [r for part in done for r in part]
     params = build_case(spec, 0).params()
     params.pop("initial", None)
     params.pop("landing_angle_deg", None)
