@@ -142,7 +142,9 @@ class Engine:
             from distributed import as_completed as dask_completed
 
             if shared is not None:
-                args = (self._client.scatter(shared, broadcast=True),)
+                # hash=False: a fresh key per batch; a shared key could be released by the
+                # previous batch while this one still needs it ("lost dependencies")
+                args = (self._client.scatter(shared, broadcast=True, hash=False),)
             futures = [self._client.submit(fn, *args, t, pure=False) for t in tasks]
             index = {f.key: i for i, f in enumerate(futures)}
             for fut in dask_completed(futures):

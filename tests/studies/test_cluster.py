@@ -98,7 +98,7 @@ def test_engine_keeps_order_and_shares(spec) -> None:
 
 def test_tune_on_a_cluster_equals_in_process(stationary, monkeypatch) -> None:
     """`tandem compare --tune --scheduler`: the same grid scores, in the same order."""
-    from guidance import compare
+    from studies import compare
 
     monkeypatch.setattr(compare, "GRID_RANGE", {"c1": (0.8,), "k1": (1.0,), "q1": (4.0, 8.0)})
     monkeypatch.setattr(compare, "GRID_LOS", {"c2": (1.0,), "k2": (0.2,), "q2": (1.0,)})
