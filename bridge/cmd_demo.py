@@ -10,7 +10,9 @@ exits 1 unless every payload was delivered. Stops everything it started, also on
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
 are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
-0.2 /s); with stock PX4 limits the preflight refuses the mission, naming the parameter.
+0.2 /s, MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX = 25) and the demo says so in its output; the
+`px4` response's defaults are a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s,
+5 m/s^2), for which the preflight refuses the paper's mission, naming the parameter.
 """
 
 from __future__ import annotations
@@ -35,7 +37,11 @@ from bridge.service import Outcome
 
 STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
 MOVING = ("scenarios/paper-maneuvering.toml", "M1")
-VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "SIM_KDV=0.2")
+VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25", "SIM_KDV=0.2")
+WHY_PARAMS = (
+    "the paper's mission asks 25 m/s and 25 m/s^2, beyond a stock PX4 SIH quadrotor "
+    "(45 deg tilt, drag 1.0 /s: ~9.8 m/s top speed); see `tandem demo --px4` for stock vehicles"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,7 +86,7 @@ def fly_emulated(
     if args.vehicle_param is not None:
         params: tuple[str, ...] = tuple(args.vehicle_param)
     else:  # the drag figure belongs to the px4 response only
-        params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:1]
+        params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:-1]
     helpers = []
     try:
         helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
@@ -124,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"tandem demo: {exc}", file=sys.stderr)
         return 2
     flights = [STATIONARY] + ([MOVING] if args.moving else [])
+    if args.vehicle_param is None:
+        print(f"emulated vehicles: {' '.join(VEHICLE_PARAMS)} ({WHY_PARAMS})")
     ok = True
     t0 = time.monotonic()
     for scenario, case_name in flights:

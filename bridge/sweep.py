@@ -60,7 +60,12 @@ MISSIONS = (
 )
 FAST_CELLS = ((0.0, 0.0, False), (0.10, 50.0, True))
 LOCKSTEP_TIMEOUT_S = 0.05
-VEHICLE_PARAMS = {"MPC_TILTMAX_AIR": 70.0, "SIM_KDV": 0.2}
+VEHICLE_PARAMS = {
+    "MPC_TILTMAX_AIR": 70.0,
+    "MPC_XY_VEL_MAX": 25.0,
+    "MPC_ACC_HOR_MAX": 25.0,
+    "SIM_KDV": 0.2,
+}
 OUTCOMES = ("delivered", "held", "failed")
 
 

@@ -15,8 +15,16 @@ BASE_TARGET_PORT = 14540
 RESPONSE_DEFAULTS: dict[str, dict[str, float]] = {
     "ideal": {"SIM_RESPONSE": 0, "SIM_KDV": 0.0, "SIM_BIAS_STD": 0.0},
     "lag": {"SIM_RESPONSE": 1, "SIM_KDV": 0.0, "SIM_BIAS_STD": 0.0},
-    # PX4 SIH: SIH_KDV = 1 (1 m/s after 1 m/s^2 for 3 s); hover drift 0.05-0.3 m/s^2.
-    "px4": {"SIM_RESPONSE": 2, "SIM_KDV": 1.0, "SIM_BIAS_STD": 0.1},
+    # PX4 v1.16 SIH at stock parameters (docs/px4-calibration.md): drag SIH_KDV = 1 N/(m/s)
+    # on 1 kg, tilt 45 deg, PX4's limits; hover drift 0.05-0.3 m/s^2.
+    "px4": {
+        "SIM_RESPONSE": 2,
+        "SIM_KDV": 1.0,
+        "SIM_BIAS_STD": 0.1,
+        "MPC_TILTMAX_AIR": 45.0,
+        "MPC_XY_VEL_MAX": 12.0,
+        "MPC_ACC_HOR_MAX": 5.0,
+    },
 }
 
 

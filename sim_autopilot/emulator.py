@@ -277,7 +277,7 @@ class Emulator:
                 node.vehicle.reset()
                 thrust.append(None)
             else:
-                thrust.append(node.vehicle.actuate(p, v, targets, dt))
+                thrust.append(node.vehicle.actuate(p, v, targets, dt, self.world.grounded[i]))
         self.world.step(
             dt,
             thrust,

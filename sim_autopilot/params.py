@@ -58,6 +58,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_Z_P", REAL32, 1.0, 0.0, 10.0, "vertical position gain [1/s]"),
     ParamSpec("MPC_Z_VEL_P_ACC", REAL32, 4.0, 0.0, 30.0, "vertical velocity P [1/s]"),
     ParamSpec("MPC_Z_VEL_I_ACC", REAL32, 2.0, 0.0, 30.0, "vertical velocity I [1/s^2]"),
+    # PX4 v1.16 stock values; used by the px4 response only
+    ParamSpec("MPC_XY_VEL_D_ACC", REAL32, 0.2, 0.0, 2.0, "horizontal velocity D [-], px4 resp."),
+    ParamSpec("MPC_Z_VEL_D_ACC", REAL32, 0.0, 0.0, 2.0, "vertical velocity D [-], px4 resp."),
+    ParamSpec("MPC_VELD_LP", REAL32, 5.0, 0.0, 10.0, "velocity derivative low-pass [Hz]"),
+    ParamSpec("COM_SPOOLUP_TIME", REAL32, 1.0, 0.0, 5.0, "motor spool-up after arming [s]"),
+    ParamSpec("MPC_TKO_RAMP_T", REAL32, 3.0, 0.0, 5.0, "take-off climb-limit ramp [s]"),
     ParamSpec("RTL_SPEED", REAL32, 5.0, 0.1, 25.0, "emulated return speed [m/s]"),
     ParamSpec(
         "SIM_RESPONSE", INT32, 0, 0, 2, "vehicle response: 0 ideal, 1 lag, 2 px4 (open loop)"

@@ -15,6 +15,19 @@ next step does not exceed MPC_XY_VEL_MAX.
 Responses (SIM_RESPONSE): ideal (realised = demanded), lag (first order, SIM_RESP_TAU),
 px4 (first-order tilt lag SIM_RESP_TAU plus a seeded Ornstein-Uhlenbeck hover-thrust bias
 of standard deviation SIM_BIAS_STD; the drag SIM_KDV is applied by the world).
+
+The px4 response also follows PX4 v1.16's PositionControl and take-off logic where they
+shape a trajectory (src/modules/mc_pos_control/PositionControl/PositionControl.cpp,
+Takeoff/Takeoff.cpp; calibrated against PX4 SIH in docs/px4-calibration.md):
+  * velocity D term on the low-passed velocity derivative (MPC_XY_VEL_D_ACC,
+    MPC_Z_VEL_D_ACC, MPC_VELD_LP);
+  * horizontal acceleration limited by the tilt limit only (PX4 applies MPC_ACC_HOR_MAX to
+    its own trajectory generators, not to offboard setpoints), with PX4's tracking
+    anti-windup on the horizontal integrator (2 / MPC_XY_VEL_P_ACC times the saturation)
+    instead of a clamp;
+  * take-off from the ground: motors idle for COM_SPOOLUP_TIME after arming, then the
+    climb-rate limit ramps over MPC_TKO_RAMP_T from -g / MPC_Z_VEL_P_ACC (no thrust) to
+    the configured limit, as PX4's take-off ramp does.
 """
 
 from __future__ import annotations
@@ -60,6 +73,10 @@ class Vehicle:
         self.yaw_rate = 0.0
         self.last_demand = [0.0, 0.0, 0.0]
         self.last_vel_sp: list[float | None] = [None, None, None]
+        self.acc_est = [0.0, 0.0, 0.0]  # low-passed velocity derivative (D term)
+        self.v_prev: list[float] | None = None
+        self.tko: str | None = None  # px4 take-off: None (not armed yet), spoolup, ramp, flight
+        self.tko_t = 0.0
 
     @property
     def response(self) -> str:
@@ -71,11 +88,25 @@ class Vehicle:
         self.a_real = [0.0, 0.0, 0.0]
         self.last_demand = [0.0, 0.0, 0.0]
         self.last_vel_sp = [None, None, None]
+        self.acc_est = [0.0, 0.0, 0.0]
+        self.v_prev = None
+        self.tko = None
+        self.tko_t = 0.0
 
     # -- controller ------------------------------------------------------------------
-    def demand(self, p: list[float], v: list[float], t: Targets, dt: float) -> list[float]:
-        """The acceleration the position/velocity controller asks for (limited)."""
+    def demand(
+        self,
+        p: list[float],
+        v: list[float],
+        t: Targets,
+        dt: float,
+        climb_limit: float | None = None,
+    ) -> list[float]:
+        """The acceleration the position/velocity controller asks for (limited).
+
+        climb_limit: the px4 take-off ramp's climb-rate limit [m/s] (may be negative)."""
         prm = self.params
+        px4 = self.response == "px4"
         kp = (prm["MPC_XY_P"], prm["MPC_XY_P"], prm["MPC_Z_P"])
         kv = (prm["MPC_XY_VEL_P_ACC"], prm["MPC_XY_VEL_P_ACC"], prm["MPC_Z_VEL_P_ACC"])
         ki = (prm["MPC_XY_VEL_I_ACC"], prm["MPC_XY_VEL_I_ACC"], prm["MPC_Z_VEL_I_ACC"])
@@ -93,25 +124,43 @@ class Vehicle:
                 vsp[1] *= vmax / n
         if vsp[2] is not None:
             up = t.climb_max if t.climb_max is not None else prm["MPC_Z_VEL_MAX_UP"]
+            if climb_limit is not None:
+                up = min(up, climb_limit)
             vsp[2] = min(max(vsp[2], -up), prm["MPC_Z_VEL_MAX_DN"])
+        kd = (prm["MPC_XY_VEL_D_ACC"], prm["MPC_XY_VEL_D_ACC"], prm["MPC_Z_VEL_D_ACC"])
         a = [0.0, 0.0, 0.0]
+        errs = [0.0, 0.0, 0.0]
         for i in range(3):
             if vsp[i] is None:
                 a[i] = t.acc[i] if t.acc[i] is not None else 0.0
                 self.integ[i] = 0.0
             else:
-                err = vsp[i] - v[i]
-                a[i] = (t.acc[i] or 0.0) + kv[i] * err + self.integ[i]
-                self.integ[i] += ki[i] * err * dt
-                self.integ[i] = min(max(self.integ[i], -G), G)
+                errs[i] = vsp[i] - v[i]
+                a[i] = (t.acc[i] or 0.0) + kv[i] * errs[i] + self.integ[i]
+                if px4:
+                    a[i] -= kd[i] * self.acc_est[i]
         self.last_vel_sp = vsp
-        return self._limit(a)
+        lim = self._limit(a)
+        saturated = a[0] ** 2 + a[1] ** 2 > lim[0] ** 2 + lim[1] ** 2
+        if px4 and saturated and vsp[0] is not None and vsp[1] is not None and kv[0] > 0.0:
+            # PX4's tracking anti-windup: unwind by the part of the demand not produced
+            arw = 2.0 / kv[0]
+            errs[0] -= arw * (a[0] - lim[0])
+            errs[1] -= arw * (a[1] - lim[1])
+        for i in range(3):
+            if vsp[i] is None:
+                continue
+            self.integ[i] += ki[i] * errs[i] * dt
+            if not px4 or i == 2:
+                self.integ[i] = min(max(self.integ[i], -G), G)
+        return lim
 
     def _limit(self, a: list[float]) -> list[float]:
         prm = self.params
-        amax = prm["MPC_ACC_HOR_MAX"]
-        if self.response == "px4":
-            amax = min(amax, G * math.tan(math.radians(prm["MPC_TILTMAX_AIR"])))
+        if self.response == "px4":  # PX4: offboard acceleration is bounded by the tilt only
+            amax = G * math.tan(math.radians(prm["MPC_TILTMAX_AIR"]))
+        else:
+            amax = prm["MPC_ACC_HOR_MAX"]
         n = math.hypot(a[0], a[1])
         if n > amax:
             a = [a[0] * amax / n, a[1] * amax / n, a[2]]
@@ -119,11 +168,24 @@ class Vehicle:
         return a
 
     # -- response --------------------------------------------------------------------
-    def actuate(self, p: list[float], v: list[float], t: Targets, dt: float) -> list[float]:
-        """Realised thrust acceleration for this step (controller, response, governor)."""
-        d = self.demand(p, v, t, dt)
-        self.last_demand = d
+    def actuate(
+        self, p: list[float], v: list[float], t: Targets, dt: float, grounded: bool = False
+    ) -> list[float]:
+        """Realised thrust acceleration for this step (controller, response, governor).
+
+        grounded: the vehicle stands on the ground (the px4 response's take-off logic)."""
         resp = self.response
+        climb_limit = None
+        if resp == "px4":
+            self._estimate_acc(v, dt)
+            climb_limit = self._takeoff(p, t, dt, grounded)
+            if self.tko == "spoolup":
+                self.integ = [0.0, 0.0, 0.0]
+                self.a_real = [0.0, 0.0, 0.0]
+                self._turn(t, dt)
+                return [0.0, 0.0, G]  # idling on the ground: no lift
+        d = self.demand(p, v, t, dt, climb_limit)
+        self.last_demand = d
         if resp == "ideal":
             self.a_real = list(d)
         else:
@@ -136,6 +198,40 @@ class Vehicle:
             out = [out[i] + self.bias[i] for i in range(3)]
         self._turn(t, dt)
         return self._govern(out, v, dt)
+
+    def _estimate_acc(self, v: list[float], dt: float) -> None:
+        """PX4's velocity derivative, low-passed at MPC_VELD_LP (the D term's input)."""
+        if self.v_prev is not None:
+            f = self.params["MPC_VELD_LP"]
+            k = 1.0 if f <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * f))
+            for i in range(3):
+                dv = (v[i] - self.v_prev[i]) / dt
+                self.acc_est[i] += k * (dv - self.acc_est[i])
+        self.v_prev = list(v)
+
+    def _takeoff(self, p: list[float], t: Targets, dt: float, grounded: bool) -> float | None:
+        """PX4's take-off state: spool-up, then a ramped climb limit; None once flying."""
+        prm = self.params
+        if self.tko is None:
+            self.tko = "spoolup" if grounded else "flight"
+            self.tko_t = 0.0
+        self.tko_t += dt
+        if self.tko == "spoolup":
+            wants_up = (t.pos[2] is not None and t.pos[2] < p[2] - 0.2) or (
+                t.vel[2] is not None and t.vel[2] < -0.1
+            )
+            if self.tko_t < prm["COM_SPOOLUP_TIME"] or not wants_up:
+                return None
+            self.tko, self.tko_t = "ramp", 0.0
+        if self.tko == "ramp":
+            ramp = prm["MPC_TKO_RAMP_T"]
+            up = t.climb_max if t.climb_max is not None else prm["MPC_Z_VEL_MAX_UP"]
+            if ramp <= 0.0 or self.tko_t >= ramp:
+                self.tko = "flight"
+                return None
+            start = -G / max(prm["MPC_Z_VEL_P_ACC"], 1e-6)
+            return start + (up - start) * self.tko_t / ramp
+        return None
 
     def _drift_bias(self, dt: float) -> None:
         std = self.params["SIM_BIAS_STD"]

@@ -61,7 +61,13 @@ def fly_in_process(
     """
     pa, pb = free_port(), free_port()
     zp = free_port(__import__("socket").SOCK_STREAM)
-    params = {"MPC_TILTMAX_AIR": 70.0, **(vehicle_params or {})}
+    # a vehicle capable of the paper's 25 m/s, 25 m/s^2 mission (px4 defaults are stock PX4)
+    params = {
+        "MPC_TILTMAX_AIR": 70.0,
+        "MPC_XY_VEL_MAX": 25.0,
+        "MPC_ACC_HOR_MAX": 25.0,
+        **(vehicle_params or {}),
+    }
     base = EmulatorConfig(
         vehicles=tuple(
             VehicleConfig(

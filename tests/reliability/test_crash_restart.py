@@ -22,6 +22,8 @@ from sim_autopilot.scenario import config_from_case
 
 OFFBOARD = (6, 0)
 FAILSAFE_MODE = {0: (3, 0), 3: (4, 5), 4: (4, 6), 5: (4, 3)}
+# capable of the paper's 25 m/s, 25 m/s^2 mission (the px4 response's defaults are stock PX4)
+PAPER_VEHICLE = {"MPC_TILTMAX_AIR": 70.0, "MPC_XY_VEL_MAX": 25.0, "MPC_ACC_HOR_MAX": 25.0}
 
 
 def test_bridge_killed_in_flight_failsafe_files_and_no_takeover(tmp_path) -> None:
@@ -29,7 +31,7 @@ def test_bridge_killed_in_flight_failsafe_files_and_no_takeover(tmp_path) -> Non
     pa, pb, zp = free_port(), free_port(), free_port(socket.SOCK_STREAM)
     base = EmulatorConfig(
         vehicles=tuple(
-            VehicleConfig(response="px4", params={"MPC_TILTMAX_AIR": 70.0}, bind_port=0,
+            VehicleConfig(response="px4", params=PAPER_VEHICLE, bind_port=0,
                           target_port=t, start_ned=(0.0, case.link.L * i, 0.0))
             for i, t in enumerate((pa, pb))
         ),

@@ -20,7 +20,7 @@ from bridge.platform import PlatformFeed, open_session
 from bridge.procs import Helper, free_port, start_emulator, start_platform
 from bridge.service import Mission, MissionConfig, Outcome
 
-PARAMS = ("MPC_TILTMAX_AIR=70",)
+PARAMS = ("MPC_TILTMAX_AIR=70", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25")
 TIMEOUT_S = 0.3
 
 

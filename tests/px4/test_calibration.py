@@ -1,0 +1,51 @@
+"""The emulator's `px4` response against real PX4 SIH: one flight of the four calibration
+sequences (take-off, velocity step, acceleration ramp in accel mode, circle in track mode),
+the same setpoints replayed through the emulator's vehicle model, compared on SIH's ground
+truth. Figures and method: docs/px4-calibration.md."""
+
+from __future__ import annotations
+
+import math
+
+from sim_autopilot.calibration import compare, emulator_params, fly_px4, replay
+
+CLOSED_LOOP = ("takeoff", "vel_step", "circle")  # PX4's position/velocity loop is closed
+# Target 0.3 m; over four runs the model alone (PX4's estimation error replayed) measured
+# 0.06-0.29 m on these. PX4's EKF wander is what varies from run to run, hence the margin.
+CLOSED_LOOP_RMS_M = 0.35
+# Open loop (accel) and the prediction without PX4's estimation error: 0.1-1.6 m measured,
+# dominated by PX4's estimator; bounded so that a broken model or harness fails.
+LOOSE_RMS_M = 2.0
+
+
+def test_emulator_predicts_px4(px4_factory) -> None:
+    sitl = px4_factory([(0.0, 0.0)])
+    traces, px4_params = fly_px4(sitl)
+    params = emulator_params()
+    # the px4 response's defaults are PX4's own values, read from the vehicle
+    differ = {
+        k: (v, params[k])
+        for k, v in px4_params.items()
+        if not math.isclose(v, params[k], rel_tol=1e-5, abs_tol=1e-6)
+    }
+    assert not differ, f"emulator px4 defaults differ from PX4 (PX4, emulator): {differ}"
+    by_name = {tr.name: tr for tr in traces}
+    assert set(by_name) == {"takeoff", "vel_step", "accel", "circle"}
+    for name, tr in by_name.items():
+        assert tr.truth and tr.sent, name
+        model = compare(tr, replay(tr, params, estimate_error=True))
+        plain = compare(tr, replay(tr, params))
+        bound = CLOSED_LOOP_RMS_M if name in CLOSED_LOOP else LOOSE_RMS_M
+        assert model.rms_m < bound, (name, model)
+        assert plain.rms_m < LOOSE_RMS_M, (name, plain)
+    # PX4 really flew them (~23 m in the velocity step, 5 m up in the take-off)
+    up = by_name["takeoff"].truth[0][1][2] - by_name["takeoff"].truth[-1][1][2]
+    assert 4.0 < up < 6.0
+    vs = compare(by_name["vel_step"], replay(by_name["vel_step"], params))
+    assert vs.px4_travel_m > 15.0
+    # ... and the comparison discriminates: without drag the emulator is metres off
+    no_drag = compare(
+        by_name["vel_step"],
+        replay(by_name["vel_step"], {**params, "SIM_KDV": 0.0}, estimate_error=True),
+    )
+    assert no_drag.rms_m > 1.0
