@@ -144,14 +144,27 @@ def place_home(origin: Origin, north: float, east: float, down: float = 0.0) -> 
 
 
 def place_formation(origin: Origin, offsets: Sequence[Sequence[float]]) -> list[Home]:
-    """One representable home per NED offset ((n, e) or (n, e, d) metres about `origin`)."""
+    """One representable home per NED offset ((n, e) or (n, e, d) metres about `origin`).
+
+    The formation is kept rather than each point: the first home is the representable
+    point nearest its request, every other one the representable point nearest to the
+    first home's real position plus its requested offset from the first. So each
+    vehicle's position relative to the first is within half a float32 step (0.21 m north,
+    0.036 m east at 47 deg N) of the requested one, while the whole formation may sit up
+    to half a step away from where it was asked."""
     if not offsets:
         raise ValueError("offsets: need at least one vehicle")
-    out = []
+    req = []
     for i, o in enumerate(offsets):
         if len(o) not in (2, 3):
             raise ValueError(f"offsets[{i}]: must be (north, east) or (north, east, down)")
-        out.append(place_home(origin, *(float(x) for x in o)))
+        req.append([float(x) for x in o] + [0.0] * (3 - len(o)))
+    first = place_home(origin, *req[0])
+    out = [first]
+    for r in req[1:]:
+        target = [first.ned[k] + r[k] - req[0][k] for k in range(3)]
+        h = place_home(origin, *target)
+        out.append(Home(h.lat_deg, h.lon_deg, h.alt_m, (r[0], r[1], r[2]), h.ned, origin))
     return out
 
 

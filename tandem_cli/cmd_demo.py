@@ -13,6 +13,8 @@ are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM
 0.2 /s, MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX = 25) and the demo says so in its output; the
 `px4` response's defaults are a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s,
 5 m/s^2), for which the preflight refuses the paper's mission, naming the parameter.
+
+`--px4 DIR` flies the PX4 scenarios on real PX4 SITL (SIH) instead: `tandem_cli.px4_demo`.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.service import Outcome
+from tandem_cli import px4_demo
 from tandem_cli.cmd_fly import (
     add_mission_arguments,
     fly,
@@ -58,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})",
     )
     add_mission_arguments(p)
+    px4_demo.add_arguments(p)
     p.set_defaults(func=run, altitude=5.0)
 
 
@@ -128,6 +132,11 @@ def run(args: argparse.Namespace) -> int:
         root = run_dir(args.out, args.force)
     except (OutputExistsError, ValueError) as exc:
         print(f"tandem demo: {exc}", file=sys.stderr)
+        return 2
+    if args.px4:
+        return px4_demo.run(args, root)
+    if args.scenario or args.case:
+        print("tandem demo: --scenario/--case: only with --px4", file=sys.stderr)
         return 2
     flights = [STATIONARY] + ([MOVING] if args.moving else [])
     if args.vehicle_param is None:
