@@ -55,7 +55,16 @@ from bridge import setpoints as sp
 from bridge import states as st
 from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
 from bridge.frames import CommonFrame
-from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
+from bridge.links import (
+    OFFBOARD,
+    ON_GROUND,
+    AutopilotLink,
+    Result,
+    configure_streams,
+    discover,
+    mode_name,
+    wait_readable,
+)
 from bridge.mission_config import MissionConfig
 from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
@@ -151,6 +160,8 @@ class Mission:
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
+        self.streams: dict[str, dict[str, str]] = {}
+        self._last_pair_s = -math.inf
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
@@ -283,6 +294,10 @@ class Mission:
 
     def _connect(self) -> None:
         self._event(f"connecting to A at {self.a.url}, B at {self.b.url}")
+        for found in discover(self.links, self.cfg.connect_timeout_s, tick=self._check_signal):
+            self._event(found.listing)  # one connection for both: who is on it
+            if found.problem is not None:
+                raise SafetyStop(found.problem)
         for link in self.links:
             res = link.wait_heartbeat(self.cfg.connect_timeout_s, tick=self._check_signal)
             if res is not Result.SUCCESS:
@@ -298,9 +313,9 @@ class Mission:
                 raise SafetyStop(f"signing: {problem}")
             self._event(f"{link.name}: system {link.sysid}, mode {mode_name(hb.mode)}")
         for link in self.links:
-            if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
-                link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
-                link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
+            self.streams[link.name] = configure_streams(
+                link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
+            )
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -320,20 +335,27 @@ class Mission:
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
 
-        In lockstep both are brought to the same instant (the newest vehicle clock) with
-        their velocities: over a jittery link A's and B's latest samples can be of
-        different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
-        is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
+        Both are brought to the instant of the newer sample with their velocities: over a
+        jittery link, or at a radio's 20 Hz, A's and B's latest samples are of different
+        instants, and at 25 m/s 50 ms is 1.25 m of false link stretch. In lockstep the
+        vehicles share one clock; in real time each sample's instant is its stamp through
+        its vehicle's clock offset (`AutopilotLink.sample_time_s`; arrival times would
+        carry the queueing of a busy moment). The shift is bounded by the telemetry
+        timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
         out = []
         now_ms = self.now_ms()
-        for link in self.links:
+        t_sample = [link.sample_time_s() for link in self.links]
+        newest = max((t for t in t_sample if t is not None), default=0.0)
+        for link, t_s in zip(self.links, t_sample, strict=True):
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
             pos = self.frame.from_local(link.origin, link.kin.pos)
             if self.cfg.lockstep:
-                lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
-                pos = pos + link.kin.vel * lag
+                lag = max(now_ms - link.kin.t_boot_ms, 0) * 1e-3
+            else:
+                lag = max(newest - t_s, 0.0) if t_s is not None else 0.0
+            pos = pos + link.kin.vel * min(lag, self.cfg.telemetry_timeout_s)
             out.append(pos)
             out.append(link.kin.vel.copy())
         return out[0], out[1], out[2], out[3]
@@ -570,6 +592,15 @@ class Mission:
             _raise(safety.geofence(name, p, cfg.geofence_m, cfg.ceiling_m))
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
+        for link, s in ((self.a, sp_a), (self.b, sp_b)):  # every cycle, sent or not
+            if not s.is_finite():
+                raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
+        rate = self.cfg.setpoint_rate_hz
+        if rate is not None:  # a radio: every cycle computed, a setpoint every 1/rate s
+            now = self.now_s()
+            if now - self._last_pair_s < 1.0 / rate - 0.5 * self.cfg.dt:
+                return
+            self._last_pair_s = now
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
@@ -739,6 +770,7 @@ class Mission:
                 "setpoint_mode": self.cfg.setpoint_mode,
                 "lockstep": self.cfg.lockstep,
                 "rate_hz": self.cfg.rate_hz,
+                "setpoint_rate_hz": self.cfg.setpoint_rate_hz,
                 "terminal": self.terminal_info,
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
@@ -752,6 +784,8 @@ class Mission:
                 "rx_stale": {link.name: link.stale_count for link in self.links},
                 "rx_implausible": {link.name: dict(link.implausible) for link in self.links},
                 "platform_feed": self.feed.counts(),
+                "links": {link.name: link.link_stats() for link in self.links},
+                "streams": self.streams,
                 "events": self.events,
             }
         )
