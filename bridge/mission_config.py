@@ -49,6 +49,13 @@ class MissionConfig:
     track_feedback: str = "reference"
     set_failsafe_hold: bool = False
     check_params: bool = True
+    # telemetry streams asked for: "all" (the vehicles' defaults, plus what the mission
+    # needs) or "minimal" (only what it needs: a telemetry radio, bridge.links.STREAMS)
+    streams: str = "all"
+    # setpoints (and LOCAL_POSITION_NED) per second per vehicle when below the guidance
+    # rate (a telemetry radio); None: one per cycle. Real time only: lockstep releases
+    # each world step with a setpoint.
+    setpoint_rate_hz: float | None = None
     t_max_s: float | None = None
     # the terminal gate (guidance.gate): descent only while every check holds; a failed
     # check -> go around (climb to altitude_m over the platform) and retry; after
@@ -73,6 +80,20 @@ class MissionConfig:
             raise ValueError(
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
             )
+        spr = self.setpoint_rate_hz
+        if spr is not None:
+            if not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
+                raise ValueError(
+                    f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
+                    f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
+                )
+            if self.lockstep:
+                raise ValueError(
+                    "setpoint_rate_hz (--setpoint-rate, --radio): lockstep needs a setpoint "
+                    "every world step; fly in real time (--realtime) for a lower rate"
+                )
+        if self.streams not in ("all", "minimal"):
+            raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (
@@ -117,6 +138,11 @@ class MissionConfig:
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def telemetry_rate_hz(self) -> float:
+        """LOCAL_POSITION_NED asked per vehicle: one per setpoint."""
+        return self.setpoint_rate_hz or self.rate_hz
 
     @property
     def feed_rules(self) -> FeedRules:

@@ -55,7 +55,16 @@ from bridge import setpoints as sp
 from bridge import states as st
 from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
 from bridge.frames import CommonFrame
-from bridge.links import OFFBOARD, ON_GROUND, AutopilotLink, Result, mode_name, wait_readable
+from bridge.links import (
+    OFFBOARD,
+    ON_GROUND,
+    AutopilotLink,
+    Result,
+    configure_streams,
+    discover,
+    mode_name,
+    wait_readable,
+)
 from bridge.mission_config import MissionConfig
 from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
@@ -162,6 +171,8 @@ class Mission:
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
+        self.streams: dict[str, dict[str, str]] = {}
+        self._last_pair_s = -math.inf
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
@@ -244,17 +255,20 @@ class Mission:
         minus its time_boot_ms; the platform's is its clock now minus its stamp (in
         lockstep the platform runs on the vehicles' clock, one world). The setpoint
         computed now acts one uplink (rtt / 2) later: each state is predicted by its
-        age + that. Without a TIMESYNC answer yet (or compensation off): arrival ages, no
-        uplink; in lockstep as before, both vehicles brought to the newest vehicle time."""
+        age + that. Without a TIMESYNC answer yet (or compensation off) both vehicles are
+        brought to the newer sample's instant (lockstep: the newest vehicle time; real
+        time: each stamp through its vehicle's clock offset, `sample_time_s`), no uplink."""
         ages, ups, offsets = {}, [], []
+        t_sample = [link.sample_time_s() for link in self.links]
+        newest = max((t for t in t_sample if t is not None), default=0.0)
         for link in self.links:
             est = link.sync.estimate() if self.cfg.latency_compensation else None
             if est is None or link.kin is None:
-                ages[link.name] = (
-                    self.telemetry_age(link)
-                    if (self.cfg.latency_compensation or self.cfg.lockstep)
-                    else 0.0
-                )
+                if self.cfg.lockstep:
+                    ages[link.name] = self.telemetry_age(link)
+                else:  # brought to the newer sample's instant (stamps through clock offsets)
+                    t_s = link.sample_time_s()
+                    ages[link.name] = max(newest - t_s, 0.0) if t_s is not None else 0.0
                 continue
             offset, one_way = est.offset_s, est.one_way_s
             if self.cfg.lockstep:
@@ -387,6 +401,10 @@ class Mission:
 
     def _connect(self) -> None:
         self._event(f"connecting to A at {self.a.url}, B at {self.b.url}")
+        for found in discover(self.links, self.cfg.connect_timeout_s, tick=self._check_signal):
+            self._event(found.listing)  # one connection for both: who is on it
+            if found.problem is not None:
+                raise SafetyStop(found.problem)
         for link in self.links:
             res = link.wait_heartbeat(self.cfg.connect_timeout_s, tick=self._check_signal)
             if res is not Result.SUCCESS:
@@ -402,9 +420,9 @@ class Mission:
                 raise SafetyStop(f"signing: {problem}")
             self._event(f"{link.name}: system {link.sysid}, mode {mode_name(hb.mode)}")
         for link in self.links:
-            if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
-                link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
-                link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
+            self.streams[link.name] = configure_streams(
+                link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
+            )
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -701,6 +719,15 @@ class Mission:
             _raise(safety.geofence(name, p, cfg.geofence_m, cfg.ceiling_m))
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
+        for link, s in ((self.a, sp_a), (self.b, sp_b)):  # every cycle, sent or not
+            if not s.is_finite():
+                raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
+        rate = self.cfg.setpoint_rate_hz
+        if rate is not None:  # a radio: every cycle computed, a setpoint every 1/rate s
+            now = self.now_s()
+            if now - self._last_pair_s < 1.0 / rate - 0.5 * self.cfg.dt:
+                return
+            self._last_pair_s = now
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
@@ -947,6 +974,7 @@ class Mission:
                 "setpoint_mode": self.cfg.setpoint_mode,
                 "lockstep": self.cfg.lockstep,
                 "rate_hz": self.cfg.rate_hz,
+                "setpoint_rate_hz": self.cfg.setpoint_rate_hz,
                 "terminal": {
                     **self.terminal_info,
                     "gate": self.tgate.summary(),
@@ -966,6 +994,8 @@ class Mission:
                 "rx_stale": {link.name: link.stale_count for link in self.links},
                 "rx_implausible": {link.name: dict(link.implausible) for link in self.links},
                 "platform_feed": self.feed.counts(),
+                "links": {link.name: link.link_stats() for link in self.links},
+                "streams": self.streams,
                 "events": self.events,
             }
         )

@@ -7,10 +7,16 @@ the platform, disarm). Flies the paper's stationary case theta_L = -90 deg, then
 --moving the maneuvering case M1. Prints the landing report and the .rrd path of each;
 exits 1 unless every payload was delivered. Stops everything it started, also on Ctrl-C.
 `--signing-key FILE` signs both ways: the emulator gets the key with `--require-signing`.
+`--one-link` puts both emulated vehicles on one UDP port (as a MAVLink router shows them)
+and the bridge on one connection, routing by system id (`tandem fly --link`).
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
 are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
-0.2 /s); with stock PX4 limits the preflight refuses the mission, naming the parameter.
+0.2 /s, MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX = 25) and the demo says so in its output; the
+`px4` response's defaults are a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s,
+5 m/s^2), for which the preflight refuses the paper's mission, naming the parameter.
+
+`--px4 DIR` flies the PX4 scenarios on real PX4 SITL (SIH) instead: `tandem_cli.px4_demo`.
 """
 
 from __future__ import annotations
@@ -20,22 +26,28 @@ import sys
 import time
 from pathlib import Path
 
-from bridge.links import AutopilotLink
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.service import Outcome
+from tandem_cli import px4_demo
 from tandem_cli.cmd_fly import (
     add_mission_arguments,
     fly,
     load_case,
     mission_config,
+    open_links,
     report,
     signing_from_args,
+    sysids_from_args,
 )
 from tandem_cli.procs import free_port, start_emulator, start_platform
 
 STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
 MOVING = ("scenarios/paper-maneuvering.toml", "M1")
-VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "SIM_KDV=0.2")
+VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25", "SIM_KDV=0.2")
+WHY_PARAMS = (
+    "the paper's mission asks 25 m/s and 25 m/s^2, beyond a stock PX4 SIH quadrotor "
+    "(45 deg tilt, drag 1.0 /s: ~9.8 m/s top speed); see `tandem demo --px4` for stock vehicles"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--response", default="px4", choices=("ideal", "lag", "px4"))
     p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
     p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
+    add_one_link_argument(p)
     p.add_argument(
         "--vehicle-param",
         action="append",
@@ -52,7 +65,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})",
     )
     add_mission_arguments(p)
+    px4_demo.add_arguments(p)
     p.set_defaults(func=run, altitude=5.0)
+
+
+def add_one_link_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--one-link",
+        action="store_true",
+        help="both vehicles on one UDP port (router-like), the bridge on one connection",
+    )
 
 
 def fly_emulated(
@@ -71,16 +93,20 @@ def fly_emulated(
     key, require = signing_from_args(args)
     if key is not None:  # the emulator signs too and refuses what is not signed
         emulator_extra = (*emulator_extra, "--signing-key", args.signing_key, "--require-signing")
+    one_link = bool(getattr(args, "one_link", False))
+    sysids = sysids_from_args(args, one_link)
     pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
     # bind our sockets first: the emulator's first heartbeat must find them
-    links = (
-        AutopilotLink(f"udpin:127.0.0.1:{pa}", "A"),
-        AutopilotLink(f"udpin:127.0.0.1:{pb}", "B"),
+    links = open_links(
+        f"udpin:127.0.0.1:{pa}",
+        f"udpin:127.0.0.1:{pb}",
+        f"udpin:127.0.0.1:{pa}" if one_link else None,
+        sysids,
     )
     if args.vehicle_param is not None:
         params: tuple[str, ...] = tuple(args.vehicle_param)
     else:  # the drag figure belongs to the px4 response only
-        params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:1]
+        params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:-1]
     helpers = []
     try:
         helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
@@ -96,6 +122,7 @@ def fly_emulated(
                 altitude_m=args.altitude,
                 params=params,
                 extra=emulator_extra,
+                one_link=one_link,
             )
         )
         return fly(
@@ -119,11 +146,19 @@ def fly_emulated(
 def run(args: argparse.Namespace) -> int:
     try:
         signing_from_args(args)
+        sysids_from_args(args, args.one_link)
         root = run_dir(args.out, args.force)
     except (OutputExistsError, ValueError) as exc:
         print(f"tandem demo: {exc}", file=sys.stderr)
         return 2
+    if args.px4:
+        return px4_demo.run(args, root)
+    if args.scenario or args.case:
+        print("tandem demo: --scenario/--case: only with --px4", file=sys.stderr)
+        return 2
     flights = [STATIONARY] + ([MOVING] if args.moving else [])
+    if args.vehicle_param is None:
+        print(f"emulated vehicles: {' '.join(VEHICLE_PARAMS)} ({WHY_PARAMS})")
     ok = True
     t0 = time.monotonic()
     for scenario, case_name in flights:
@@ -132,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"\n### {case_name}: {args.response} vehicles, {args.coupling} payload, "
             f"{'real time' if args.realtime else 'lockstep'}, {args.setpoint_mode} setpoints"
+            + (", one link" if args.one_link else "")
         )
         try:
             outcome = fly_emulated(args, scenario, case_name, out)

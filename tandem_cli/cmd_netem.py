@@ -38,6 +38,7 @@ from sim_autopilot.netem import (
     loopback_addr,
     msg_id,
 )
+from studies.cluster import SCHEDULER_HELP, ClusterError, describe
 
 
 class NetemArgsError(ValueError):
@@ -61,6 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--seeds", type=int, default=1,
                    help="seeds per cell: --seed, --seed+1, ... (default 1; the multi-seed "
                    "table with delivery rates and Wilson intervals is cells.md)")  # fmt: skip
+    w.add_argument("--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP)
     p.set_defaults(func=run)
 
 
@@ -333,11 +335,17 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
               f"({row.get('reason', '')}) {row.get('wall_s', '-')} s", flush=True)  # fmt: skip
 
     seeds = range(args.seed, args.seed + args.seeds)
-    rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show, seeds=seeds)
+    print(f"sweep of {len(cells)} cells x {len(seeds)} seed(s) on "
+          f"{describe(args.jobs, args.scheduler)}", flush=True)  # fmt: skip
+    try:
+        rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show,
+                         scheduler=args.scheduler, seeds=seeds)  # fmt: skip
+    except ClusterError as exc:
+        print(f"tandem netem: --{exc}", file=sys.stderr)
+        return 2
     wall = time.monotonic() - t0
     meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
-            "seeds": list(seeds),
-            "jobs": args.jobs}  # fmt: skip
+            "seeds": list(seeds), "jobs": args.jobs, "scheduler": args.scheduler}  # fmt: skip
     paths = write_reports(rows, out, meta)
     print(paths["md"].read_text())
     print(paths["cells"].read_text())

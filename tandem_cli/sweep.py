@@ -47,9 +47,7 @@ import math
 import socket
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +55,7 @@ import numpy as np
 
 from bridge.links import HOLD, AutopilotLink
 from sim_autopilot.netem import LOOPBACK, DirectionRules, Impairments, NetemConfig, Relay
+from studies.cluster import Engine
 from tandem_cli.procs import free_port
 
 LOSSES = (0.0, 0.05, 0.10, 0.20, 0.30)
@@ -69,7 +68,12 @@ MISSIONS = (
 )
 FAST_CELLS = ((0.0, 0.0, False), (0.10, 50.0, True))
 LOCKSTEP_TIMEOUT_S = 0.05
-VEHICLE_PARAMS = {"MPC_TILTMAX_AIR": 70.0, "SIM_KDV": 0.2}
+VEHICLE_PARAMS = {
+    "MPC_TILTMAX_AIR": 70.0,
+    "MPC_XY_VEL_MAX": 25.0,
+    "MPC_ACC_HOR_MAX": 25.0,
+    "SIM_KDV": 0.2,
+}
 OUTCOMES = ("delivered", "held", "failed")
 
 
@@ -254,10 +258,14 @@ def run_sweep(
     jobs: int = 2,
     missions: tuple[tuple[str, str], ...] = MISSIONS,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    scheduler: str | None = None,
     seeds: Iterable[int] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every mission in every cell with every seed (`seeds`, default just `seed`;
-    `jobs` processes); rows in grid order, seeds innermost."""
+    """Every mission in every cell with every seed (`seeds`, default just `seed`), `jobs`
+    at once (`studies.cluster.Engine`: local processes, a Dask LocalCluster, or the Dask
+    cluster at `scheduler`); rows in grid order, seeds innermost. On a remote cluster each
+    mission runs, and writes its run directory, on its worker.
+    """
     seed_list = [seed] if seeds is None else list(seeds)
     work = []
     for k, cell in enumerate(cells):
@@ -265,19 +273,11 @@ def run_sweep(
             for sd in seed_list:
                 d = out / "runs" / f"{k:02d}_{case_name}_s{sd}"
                 work.append((scenario, case_name, cell, sd, str(d)))
-    rows: list[dict[str, Any]] = []
-    if jobs <= 1:
-        for w in work:
-            rows.append(_job(w))
-            if progress:
-                progress(rows[-1])
-        return rows
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
-        for row in ex.map(_job, work):
-            rows.append(row)
-            if progress:
-                progress(row)
-    return rows
+    if not work:
+        return []
+    workers = min(jobs, len(work))
+    with Engine(workers, scheduler, spawn=True) as engine:
+        return engine.map(_job, work, done=(lambda _i, row: progress(row)) if progress else None)
 
 
 # -- reports ---------------------------------------------------------------------------
