@@ -126,6 +126,9 @@ class Trace:
     est: list[tuple[float, Vec3, Vec3]] = field(default_factory=list)  # PX4's own estimate
     yaw: list[tuple[float, float, float]] = field(default_factory=list)  # (t, true, estimated)
     on_ground: bool = False
+    gaps: int = 0  # LOCAL_POSITION_NED intervals > 45 ms of PX4 time (the stream's gaps)
+    skipped: int = 0  # LOCAL_POSITION_NED superseded before we answered (our loop behind)
+    answered: int = 0
 
 
 class Px4Offboard:
@@ -139,6 +142,8 @@ class Px4Offboard:
         self.conn.target_system = ports.sysid
         self.conn.target_component = 1
         self.lpn: tuple[int, Vec3, Vec3] | None = None  # (t_boot_ms, pos, vel)
+        self.lpn_wall = 0.0
+        self.skipped = 0  # LOCAL_POSITION_NED superseded before we answered it
         self.armed = False
         self.custom_mode = 0
         self.params: dict[str, float] = {}
@@ -169,6 +174,9 @@ class Px4Offboard:
                 if self.lpn is not None and m.time_boot_ms - self.lpn[0] > 45:
                     self.gaps += 1
                 self.lpn = (m.time_boot_ms, (m.x, m.y, m.z), (m.vx, m.vy, m.vz))
+                self.lpn_wall = time.monotonic()
+                if fresh:
+                    self.skipped += 1  # an older one we never answered
                 fresh = True
             elif t == "COMMAND_ACK":
                 self.acks.append((m.command, m.result))
@@ -314,6 +322,7 @@ def _fly_one(sitl: Px4Sitl, i: int, link: Px4Offboard, name: str) -> Trace:
     assert link.lpn is not None
     t0_ms, p0, _ = link.lpn
     trace = Trace(name, t0_ms * 1e-3, p0, on_ground=name == "takeoff")
+    gaps0, skipped0 = link.gaps, link.skipped
     with sitl.truth.record() as rec:
         while True:
             if not link.poll(1.0):
@@ -332,6 +341,8 @@ def _fly_one(sitl: Px4Sitl, i: int, link: Px4Offboard, name: str) -> Trace:
                 trace.yaw.append((t, quat_yaw(truth.quat), link.yaw))
         samples = [s for j, s in rec if j == i]
     trace.truth = [(s.t_s - trace.t0_s, s.ned, s.vel_ned) for s in samples]
+    trace.gaps, trace.skipped = link.gaps - gaps0, link.skipped - skipped0
+    trace.answered = len(trace.sent)
     return trace
 
 
@@ -485,6 +496,8 @@ def load_traces(path: str) -> tuple[list[Trace], dict[str, float]]:
         tr.truth = [(t, tuple(p), tuple(v)) for t, p, v in d["truth"]]
         tr.est = [(t, tuple(p), tuple(v)) for t, p, v in d.get("est", [])]
         tr.yaw = [tuple(y) for y in d.get("yaw", [])]
+        tr.gaps, tr.skipped = d.get("gaps", 0), d.get("skipped", 0)
+        tr.answered = d.get("answered", len(tr.sent))
         traces.append(tr)
     return traces, data["params"]
 
@@ -538,6 +551,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{c.px4_travel_m:7.1f}m"
         )
     print("* with PX4's recorded estimation error (position, velocity, heading) replayed")
+    for tr in traces:
+        print(
+            f"  {tr.name}: {tr.answered} setpoints, {tr.skipped} telemetry samples skipped "
+            f"(loop behind), {tr.gaps} stream gaps > 45 ms"
+        )
     print(f"wall {wall:.0f} s; PX4 parameters differing from the emulator's:")
     for k, v in sorted(px4_params.items()):
         if not math.isclose(v, params.get(k, math.nan), rel_tol=1e-5, abs_tol=1e-6):
