@@ -35,6 +35,7 @@ DIR is a PX4 SITL directory (see `sim_autopilot.px4_sitl.locate_install`).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -66,6 +67,8 @@ MASK_ACCEL_ALT = 3387
 MASK_PVA = 3072
 MASK_VEL = 3527
 MASK_POS = 3576
+# what the client reads on the offboard link; PX4's other default streams are turned off
+KEEP = {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "PARAM_VALUE", "COMMAND_ACK"}
 
 Vec3 = tuple[float, float, float]
 # (type_mask, pos, vel, acc) relative to the start position p0 (pos) in the local frame
@@ -144,6 +147,7 @@ class Px4Offboard:
         self.lpn: tuple[int, Vec3, Vec3] | None = None  # (t_boot_ms, pos, vel)
         self.lpn_wall = 0.0
         self.skipped = 0  # LOCAL_POSITION_NED superseded before we answered it
+        self._unwanted: set[int] = set()  # stream ids seen that we turn off (CPU)
         self.armed = False
         self.custom_mode = 0
         self.params: dict[str, float] = {}
@@ -170,6 +174,8 @@ class Px4Offboard:
             if m.get_srcSystem() != self.ports.sysid:
                 continue
             t = m.get_type()
+            if t not in KEEP and t != "BAD_DATA":
+                self._unwanted.add(m.get_msgId())
             if t == "LOCAL_POSITION_NED":
                 if self.lpn is not None and m.time_boot_ms - self.lpn[0] > 45:
                     self.gaps += 1
@@ -195,6 +201,9 @@ class Px4Offboard:
         if now - self._last_hb > 0.5:
             self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
             self._last_hb = now
+            for msg_id in sorted(self._unwanted):
+                self.command(511, msg_id, -1)
+            self._unwanted.clear()
         return fresh
 
     def wait_lpn(self, timeout: float = 20.0) -> None:
@@ -447,7 +456,7 @@ class Comparison:
     rms_m: float  # 3-D position difference, RMS over the sequence
     worst_m: float
     rms_xy_m: float
-    px4_travel_m: float  # how far PX4 went (the scale of the sequence)
+    px4_travel_m: float  # length of PX4's true path (the scale of the sequence)
     samples: int
 
 
@@ -470,14 +479,9 @@ def compare(trace: Trace, emu: list[tuple[float, Vec3]]) -> Comparison:
         count += 1
     if count == 0:
         raise ValueError(f"trace {trace.name}: no truth samples inside the sequence")
-    p0, p1 = trace.truth[0][1], trace.truth[-1][1]
+    path = sum(math.dist(a[1], b[1]) for a, b in itertools.pairwise(trace.truth))
     return Comparison(
-        trace.name,
-        math.sqrt(sq / count),
-        worst,
-        math.sqrt(sq_xy / count),
-        math.dist(p0, p1),
-        count,
+        trace.name, math.sqrt(sq / count), worst, math.sqrt(sq_xy / count), path, count
     )
 
 

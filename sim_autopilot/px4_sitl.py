@@ -83,6 +83,10 @@ SIH_AIRFRAME = 10040  # sihsim_quadx
 MSG_HIL_STATE_QUATERNION = 115
 PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 READER_SYSID, READER_COMPID = 255, 191  # a GCS-like identity for the truth reader
+# The GCS link streams ~400 messages/s by default (ATTITUDE, GLOBAL_POSITION_INT, ... at
+# 50 Hz); the reader turns off what it does not use, so parsing costs little CPU.
+KEEP_ON_GCS = {"HEARTBEAT", "SYS_STATUS", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION",
+               "STATUSTEXT", "COMMAND_ACK"}  # fmt: skip
 
 
 def float32(x: float) -> float:
@@ -249,6 +253,7 @@ class TruthReader:
         self.status = [LinkStatus() for _ in self.ports]
         self.counts = [0] * len(self.ports)
         self._boot_ms = [0] * len(self.ports)
+        self._unwanted: list[set[int]] = [set() for _ in self.ports]  # ids seen since poke
         self._recorders: list[list[tuple[int, TruthSample]]] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -317,6 +322,14 @@ class TruthReader:
     def _poke(self, i: int) -> None:
         """Heartbeat (so PX4 latches onto us) and, until truth flows, the stream request."""
         self._send(i, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+        for msg_id in sorted(self._unwanted[i]):  # stop streams nobody here reads
+            self._send(
+                i,
+                mavlink.MAVLink_command_long_message(
+                    self.ports[i].sysid, 1, 511, 0, msg_id, -1, 0, 0, 0, 0, 0
+                ),
+            )
+        self._unwanted[i] = set()
         stale = self._latest[i] is None or time.monotonic() - self._latest[i].wall_s > 1.0
         if stale:
             interval_us = round(1e6 / self.rate_hz)
@@ -368,6 +381,8 @@ class TruthReader:
             return
         t = m.get_type()
         st = self.status[i]
+        if t not in KEEP_ON_GCS and t != "BAD_DATA":
+            self._unwanted[i].add(m.get_msgId())
         boot_ms = getattr(m, "time_boot_ms", None)
         if boot_ms is not None:
             self._boot_ms[i] = boot_ms
