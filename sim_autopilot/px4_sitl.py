@@ -488,6 +488,12 @@ class Px4Sitl:
         return env
 
     def _start_one(self, n: int, home: Home) -> None:
+        for port in (Px4Ports(n).offboard_bind, Px4Ports(n).gcs_bind):
+            if not _udp_free(port):
+                raise RuntimeError(
+                    f"PX4 instance {n} seems to run already (UDP {port} in use): pick other "
+                    "instances (tests: TANDEM_PX4_INSTANCE_BASE)"
+                )
         if self.install.kind == "script":
             cmd = [str(self.install.root / "px4-sitl"), "start", str(n), "--home", home.arg()]
             for k, v in self.params.items():
@@ -624,6 +630,16 @@ class Px4Sitl:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5.0)
+
+
+def _udp_free(port: int) -> bool:
+    """Whether UDP `port` can be bound on 127.0.0.1 (PX4 binds its ports on all addresses)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind((HOST, port))
+        except OSError:
+            return False
+    return True
 
 
 def _fmt(v: float) -> str:
