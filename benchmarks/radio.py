@@ -1,19 +1,25 @@
-"""What the bridge's traffic for two vehicles on one link costs a telemetry radio.
+"""What the bridge's traffic for two vehicles on one link costs a telemetry radio, and what
+the radio setting does to the landing.
 
-`python -m benchmarks.radio [--case thetaL-90|M1] [--setting NAME ...] [--out FILE]`
+`python -m benchmarks.radio [--case thetaL-90|M1 ...] [--setting NAME ...] [--out FILE]`
 
-Flies the emulator's two vehicles (px4 response, rigid payload, real time: the rates are
-the ones asked of the vehicles, not lockstep's one sample per step) on one UDP link, once
-per setting, and measures on the bridge's one connection, over the guidance phase (take-off
-done to delivery), bytes/s and frames/s per message type received and sent: whole MAVLink
-frames, no UDP/IP headers. Reports them against a 57,600 baud radio (5,760 bytes/s of 8N1
-serial, both directions together: SiK radios share the air time) and the landing each
-setting gave (delivered, time, final range, relative speed, landing-angle, link, touchdown).
+Per case and setting, two flights of the emulator's two vehicles (px4 response with the
+demo's capable-vehicle parameters, rigid payload) on one UDP link:
 
-Settings: "100hz" (the default: 100 Hz guidance and setpoints, every default stream),
-"100hz-minimal" (only the streams the mission uses), "20hz-minimal" (the whole loop at
-20 Hz), "radio" (`--radio`: guidance at 100 Hz, setpoints and LOCAL_POSITION_NED at 20 Hz,
-minimal streams), "radio-10hz" (the same at 10 Hz). Prints a table; `--out` writes the JSON.
+1. traffic, real time (the rates are the ones asked of the vehicles, not lockstep's one
+   sample per step), take-off and `--traffic-s` seconds of guidance: bytes/s and frames/s
+   per message type received and sent on the bridge's one connection, from both armed to
+   the end (whole MAVLink frames, no UDP/IP headers), against a 57,600 baud radio (5,760
+   bytes/s of 8N1 serial, both directions together: SiK radios share the air time);
+2. landing, lockstep (deterministic, whatever the machine's load): the whole mission; a
+   lower setpoint rate is emulated there (the held pair re-sent each world step, a new
+   one and a new measured state every 1/rate s). Delivered, time, final range, relative
+   speed, landing-angle, LOS and link errors, touchdown range.
+
+Settings: "100hz" (the default: 100 Hz setpoints, every default stream), "100hz-minimal"
+(only the streams the mission uses), "50hz" / "radio" (`--radio`: 20 Hz) / "10hz"
+(guidance at 100 Hz, setpoints and LOCAL_POSITION_NED at that rate, minimal streams).
+Prints a table; `--out` writes the JSON.
 """
 
 from __future__ import annotations
@@ -39,36 +45,37 @@ SCENARIOS = {
 SETTINGS: dict[str, list[str]] = {
     "100hz": [],
     "100hz-minimal": ["--streams", "minimal"],
-    "20hz-minimal": ["--rate", "20", "--streams", "minimal"],
+    "50hz": ["--setpoint-rate", "50", "--streams", "minimal"],
     "radio": ["--radio"],
-    "radio-10hz": ["--setpoint-rate", "10", "--streams", "minimal"],
+    "10hz": ["--setpoint-rate", "10", "--streams", "minimal"],
 }
 
 
-def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
-    """One real-time one-link flight of `case_name` with `setting`; traffic and landing."""
+def _flight(
+    case_name: str, setting: str, out: Path, lockstep: bool, extra: list[str]
+) -> tuple[Any, Any, dict[str, TrafficSnapshot]]:
     scenario = SCENARIOS[case_name]
-    args = build_parser().parse_args(["demo", "--realtime", "--one-link", *SETTINGS[setting]])
-    case = load_case(scenario, case_name, None)
-    cfg = mission_config(args, case, lockstep=False)
-    out = root / f"{case_name}-{setting}"
+    argv = ["demo", "--one-link", *SETTINGS[setting], *extra]
+    args = build_parser().parse_args(argv + ([] if lockstep else ["--realtime"]))
+    case = load_case(scenario, case_name, args.law)
+    cfg = mission_config(args, case, lockstep=lockstep)
     out.mkdir(parents=True, exist_ok=True)
     port, zp = free_port(), free_port(socket.SOCK_STREAM)
     link_a, link_b = open_links(None, None, f"udpin:127.0.0.1:{port}", (1, 2))
     marks: dict[str, TrafficSnapshot] = {}
 
     def log(line: str) -> None:
-        if "-> GUIDANCE" in line:
+        if "-> TAKEOFF" in line:  # streams set, setpoints flowing at the mission's rate
             marks["start"] = link_a.traffic.snapshot()
         elif "-> TERMINAL" in line or "-> HOLD" in line:
             marks.setdefault("end", link_a.traffic.snapshot())
 
     helpers = []
     try:
-        helpers.append(start_platform(zp, scenario, case_name, clock=False))
+        helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
         helpers.append(
             start_emulator(
-                scenario, case_name, (port, port), "px4", "rigid", lockstep=False,
+                scenario, case_name, (port, port), "px4", "rigid", lockstep=lockstep,
                 altitude_m=args.altitude, params=VEHICLE_PARAMS, one_link=True,
             )
         )  # fmt: skip
@@ -79,13 +86,27 @@ def fly_one(case_name: str, setting: str, root: Path) -> dict[str, Any]:
     finally:
         for h in reversed(helpers):
             h.stop()
-    s = oc.summary
-    traffic = marks["start"].rates_to(marks["end"]) if "end" in marks else None
+    return oc, cfg, marks
+
+
+def fly_one(
+    case_name: str, setting: str, root: Path, traffic_s: float, law: str | None
+) -> dict[str, Any]:
+    """One setting: the real-time traffic flight and the lockstep landing flight."""
+    extra = ["--law", law] if law else []
+    _, _, marks = _flight(
+        case_name, setting, root / f"{case_name}-{setting}-traffic", False,
+        [*extra, "--t-max", str(traffic_s)],
+    )  # fmt: skip
+    traffic = marks["start"].rates_to(marks["end"]) if len(marks) == 2 else None
     if traffic is not None:
         traffic["radio_fraction"] = traffic["total_bytes_per_s"] / RADIO_BYTES_PER_S
+    oc, cfg, _ = _flight(case_name, setting, root / f"{case_name}-{setting}", True, extra)
+    s = oc.summary
     return {
         "case": case_name,
         "setting": setting,
+        "law": s.get("law"),
         "rate_hz": cfg.rate_hz,
         "setpoint_rate_hz": cfg.setpoint_rate_hz,
         "streams": cfg.streams,
@@ -110,8 +131,8 @@ def _fmt(x: Any, f: str = ".3f") -> str:
 def report(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'case':<10} {'setting':<14} {'rx B/s':>8} {'tx B/s':>8} {'radio':>6}  "
-        f"{'delivered':<9} {'t_land':>7} {'r':>7} {'v_rel':>6} {'angle':>6} {'link':>6} "
-        f"{'touch':>6}"
+        f"{'delivered':<9} {'t_land':>7} {'r':>7} {'v_rel':>6} {'angle':>6} {'los':>6} "
+        f"{'link':>6} {'touch':>6}"
     ]
     for r in rows:
         t = r["traffic"] or {}
@@ -123,7 +144,8 @@ def report(rows: list[dict[str, Any]]) -> str:
             f"{_fmt(None if frac is None else 100 * frac, '.0f'):>5}%  "
             f"{r['delivered']!s:<9} {_fmt(r['t_land_s'], '.2f'):>7} "
             f"{_fmt(r['r_final_m'], '.3f'):>7} {_fmt(r['v_rel_final_mps']):>6} "
-            f"{_fmt(r['landing_angle_error_deg'], '.2f'):>6} {_fmt(r['link_error_deg'], '.2f'):>6} "
+            f"{_fmt(r['landing_angle_error_deg'], '.2f'):>6} {_fmt(r['los_error_deg'], '.2f'):>6} "
+            f"{_fmt(r['link_error_deg'], '.2f'):>6} "
             f"{_fmt(r['touchdown_range_m']):>6}"
         )
     lines.append("per message type (bytes/s, both vehicles; received | sent):")
@@ -148,12 +170,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--case", action="append", choices=sorted(SCENARIOS), default=None)
     ap.add_argument("--setting", action="append", choices=sorted(SETTINGS), default=None)
     ap.add_argument("--runs", default="runs/radio", help="flight outputs go here")
+    ap.add_argument("--traffic-s", type=float, default=6.0, help="guidance s of traffic")
+    ap.add_argument("--law", choices=("paper", "smooth"), default=None)
     ap.add_argument("--out", help="write the results as JSON")
     args = ap.parse_args(argv)
     rows = []
     for case_name in args.case or ["thetaL-90"]:
         for setting in args.setting or list(SETTINGS):
-            rows.append(fly_one(case_name, setting, Path(args.runs)))
+            rows.append(fly_one(case_name, setting, Path(args.runs), args.traffic_s, args.law))
             print(report(rows[-1:]).splitlines()[1], flush=True)
     print(report(rows))
     if args.out:

@@ -117,8 +117,9 @@ class MissionConfig:
     # needs) or "minimal" (only what it needs: a telemetry radio, bridge.links.STREAMS)
     streams: str = "all"
     # setpoints (and LOCAL_POSITION_NED) per second per vehicle when below the guidance
-    # rate (a telemetry radio); None: one per cycle. Real time only: lockstep releases
-    # each world step with a setpoint.
+    # rate (a telemetry radio); None: one per cycle. In lockstep the radio is emulated (the
+    # world steps on a setpoint): the held pair is re-sent each step, a new one every
+    # 1/rate s, and the measured states move on at the same rate.
     setpoint_rate_hz: float | None = None
     t_max_s: float | None = None
 
@@ -132,17 +133,11 @@ class MissionConfig:
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
             )
         spr = self.setpoint_rate_hz
-        if spr is not None:
-            if not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
-                raise ValueError(
-                    f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
-                    f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
-                )
-            if self.lockstep:
-                raise ValueError(
-                    "setpoint_rate_hz (--setpoint-rate, --radio): lockstep needs a setpoint "
-                    "every world step; fly in real time (--realtime) for a lower rate"
-                )
+        if spr is not None and not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
+            raise ValueError(
+                f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
+                f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
+            )
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
         if self.end not in ("land", "hold"):
@@ -265,6 +260,8 @@ class Mission:
         self.params_read: dict[str, float | None] = {}
         self.streams: dict[str, dict[str, str]] = {}
         self._last_pair_s = -math.inf
+        self._held_pair: tuple[Any, Any] | None = None
+        self._sampled: dict[str, Any] = {}  # lockstep radio: the sample in use per vehicle
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
@@ -440,15 +437,29 @@ class Mission:
         for link, t_s in zip(self.links, t_sample, strict=True):
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
-            pos = self.frame.from_local(link.origin, link.kin.pos)
+            kin = self._sample(link)
+            pos = self.frame.from_local(link.origin, kin.pos)
             if self.cfg.lockstep:
-                lag = max(now_ms - link.kin.t_boot_ms, 0) * 1e-3
+                lag = max(now_ms - kin.t_boot_ms, 0) * 1e-3
             else:
                 lag = max(newest - t_s, 0.0) if t_s is not None else 0.0
-            pos = pos + link.kin.vel * min(lag, self.cfg.telemetry_timeout_s)
+            pos = pos + kin.vel * min(lag, self.cfg.telemetry_timeout_s)
             out.append(pos)
-            out.append(link.kin.vel.copy())
+            out.append(kin.vel.copy())
         return out[0], out[1], out[2], out[3]
+
+    def _sample(self, link: AutopilotLink) -> Any:
+        """The LOCAL_POSITION_NED in use: the latest, or in lockstep with a setpoint rate
+        (an emulated radio) one per 1/rate s of vehicle time."""
+        kin = link.kin
+        assert kin is not None
+        rate = self.cfg.setpoint_rate_hz
+        if not self.cfg.lockstep or rate is None:
+            return kin
+        held = self._sampled.get(link.name)
+        if held is None or kin.t_boot_ms - held.t_boot_ms >= 1000.0 / rate - 0.5:
+            self._sampled[link.name] = held = kin
+        return held
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.frame is not None
@@ -716,11 +727,15 @@ class Mission:
             if not s.is_finite():
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
         rate = self.cfg.setpoint_rate_hz
-        if rate is not None:  # a radio: every cycle computed, a setpoint every 1/rate s
+        if rate is not None:  # a radio: every cycle computed, a new pair every 1/rate s
             now = self.now_s()
             if now - self._last_pair_s < 1.0 / rate - 0.5 * self.cfg.dt:
-                return
-            self._last_pair_s = now
+                if self.cfg.lockstep and self._held_pair is not None:
+                    sp_a, sp_b = self._held_pair  # the world steps on a setpoint: the held one
+                else:
+                    return
+            else:
+                self._last_pair_s, self._held_pair = now, (sp_a, sp_b)
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")

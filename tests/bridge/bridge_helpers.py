@@ -15,6 +15,7 @@ from bridge.platform import PlatformFeed, SimClock, open_session
 from bridge.service import Mission, MissionConfig, Outcome
 from guidance.scenarios import Case, load_scenario
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.netem import Relay
 from sim_autopilot.platform_sim import PlatformPublisher, Profile
 from sim_autopilot.scenario import config_from_case
 from tandem_cli.cli import build_parser
@@ -38,6 +39,7 @@ class Flight:
     outcome: Outcome
     emu: Emulator
     injected: dict[str, float] = field(default_factory=dict)
+    relay: Relay | None = None
 
 
 def fly_in_process(
@@ -58,6 +60,7 @@ def fly_in_process(
     vehicle_keys: tuple[bytes | None, bytes | None] = (None, None),
     bridge_keys: tuple[bytes | None, bytes | None] = (None, None),
     require_signing: bool = False,
+    netem: Any = None,
     **mission: Any,
 ) -> Flight:
     """One lockstep mission against an in-process emulator and platform publisher.
@@ -96,6 +99,17 @@ def fly_in_process(
         one_link_bind_port=0 if one_link else None,
         one_link_target_port=pa,
     )
+    relay = None
+    emu_ref: list[Emulator] = []  # the relay's blackouts follow the emulator's clock
+    if netem is not None:
+        assert one_link, "netem: in front of the one link only"
+        emu_port, relay_up = free_port(), free_port()
+        relay = Relay(
+            ("127.0.0.1", 0), ("127.0.0.1", emu_port), netem,
+            ground=("127.0.0.1", pa), upstream_bind=("127.0.0.1", relay_up),
+            blackout_clock=lambda: emu_ref[0].time_ms / 1000.0 if emu_ref else 0.0,
+        )  # fmt: skip
+        base = replace(base, one_link_bind_port=emu_port, one_link_target_port=relay_up)
     emu_cfg = config_from_case(case, base, altitude_m=10.0)
     if one_link:
         shared = SharedLink(f"udpin:127.0.0.1:{pa}")
@@ -126,6 +140,9 @@ def fly_in_process(
     )
     feed = PlatformFeed(bridge_session)
     emu = Emulator(emu_cfg).start()
+    emu_ref.append(emu)
+    if relay is not None:
+        relay.start()
     record: dict[str, float] = {}
     stop = threading.Event()
     if inject is not None:
@@ -148,13 +165,15 @@ def fly_in_process(
         outcome = m.run()
     finally:
         stop.set()
+        if relay is not None:
+            relay.stop()
         emu.stop()
         feed.close()
         pub_session.close()
         bridge_session.close()
         for link in links:
             link.close()
-    return Flight(outcome, emu, record)
+    return Flight(outcome, emu, record, relay)
 
 
 def at_time(t_s: float, action: Callable[[Emulator], None]) -> Callable[[Emulator, dict], bool]:

@@ -17,7 +17,9 @@ from bridge_helpers import MANEUVERING, STATIONARY, at_time, case_of, cli_args, 
 
 from bridge.links import SharedLink
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.netem import Blackout, Impairments, NetemConfig
 from sim_autopilot.router import Router, VehicleSide
+from sim_autopilot.router import main as router_main
 from tandem_cli.cmd_demo import fly_emulated
 from tandem_cli.procs import ROOT, free_port
 
@@ -183,6 +185,48 @@ def test_one_vehicle_silent_on_a_busy_link_holds(tmp_path):
     b_last = max(last_rx["B"])
     a_after = [t for t in last_rx["A"] if t > b_last + 0.5]
     assert len(a_after) >= 5, (len(a_after), b_last)
+
+
+def test_commands_reach_only_their_vehicle(tmp_path):
+    """On one link B is not ready to arm: the arm command addressed to B is refused and the
+    mission stops naming B, while A (its own command, its own heartbeat) armed."""
+    case = case_of(STATIONARY, "thetaL-90")
+    fl = fly_in_process(
+        case, tmp_path, one_link=True, airborne=False,
+        inject=at_time(0.0, lambda e: e.set_ready(1, False)),
+    )  # fmt: skip
+    oc = fl.outcome
+    assert oc.state == "ABORTED"
+    assert oc.reason.startswith("B: arming refused (temporarily rejected)"), oc.reason
+    texts = [e["text"] for e in oc.summary["events"]]
+    assert "both in OFFBOARD" in texts  # each confirmed from its own heartbeat
+    assert fl.emu.truth(0).armed or fl.emu.truth(0).mode == HOLD  # A did arm (then held)
+    assert not fl.emu.truth(1).armed
+
+
+def test_router_command_line_refuses_bad_instances(capsys):
+    assert router_main(["--px4", "12"]) == 2
+    assert "instance: must be in [0, 9] (got 12)" in capsys.readouterr().err
+
+
+def test_fault_relay_on_the_one_link(tmp_path):
+    """One netem relay in front of the one link (as a radio would be): with jitter both
+    ways the mission engages; a 3 s blackout of everything the vehicles send, from 1.5 s
+    of engagement, ends in the hold within the telemetry timeout; the relay counted it."""
+    imp = Impairments(delay_ms=3.0, jitter_ms=3.0)
+    cfg = NetemConfig.symmetric(imp, seed=3, blackouts=(Blackout(1.5, 3.0, ("down",)),))
+    case = case_of(STATIONARY, "thetaL-90")
+    fl = fly_in_process(case, tmp_path, one_link=True, netem=cfg)
+    oc = fl.outcome
+    assert oc.state == "ABORTED", oc.reason
+    assert "telemetry" in oc.reason, oc.reason
+    assert oc.summary["safety"]["state"] == "GUIDANCE"
+    assert 1.5 - 0.05 <= oc.summary["safety"]["t_detect_s"] <= 1.5 + 0.3 + 0.05, oc.summary
+    assert fl.relay is not None
+    c = fl.relay.counters()
+    assert c["down"]["blackout"] > 0 and c["up"]["sent"] > 100, c
+    for i in (0, 1):  # the hold went up the relay (only the down direction was dark)
+        assert fl.emu.truth(i).mode == HOLD
 
 
 def test_each_vehicle_its_own_key_on_one_link(tmp_path):

@@ -4,6 +4,7 @@ the link where the emulator's truth has them."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from bridge_helpers import STATIONARY, case_of, fly_in_process
 
 from bridge.frames import CommonFrame, Geodetic
@@ -11,7 +12,8 @@ from sim_autopilot import DEFAULT_ORIGIN, Origin
 from sim_autopilot.scenario import case_starts
 
 
-def test_different_origins(tmp_path):
+@pytest.mark.parametrize("one_link", [False, True], ids=["two-ports", "one-link"])
+def test_different_origins(tmp_path, one_link):
     case = case_of(STATIONARY, "thetaL-90", "smooth")
     # B's origin ~150 m north-east of the world origin and 7 m higher; the platform states
     # its position about yet another origin
@@ -31,7 +33,9 @@ def test_different_origins(tmp_path):
     case_p = replace(
         case, initial=Initial(ini.p_u, ini.v_u, ini.xi, ini.omega, p_in_op[:2].copy(), ini.v_p)
     )
-    fl = fly_in_process(case_p, tmp_path, origins=(None, o_b), platform_origin=o_p, t_max_s=2.0)
+    fl = fly_in_process(
+        case_p, tmp_path, origins=(None, o_b), platform_origin=o_p, t_max_s=2.0, one_link=one_link
+    )
     # the mission is judged against the true platform position: rebuild the truth case
     s = fl.outcome.summary
     series = np.load(tmp_path / "series.npz")
