@@ -31,7 +31,8 @@ def test_one_link_demo_delivers(tmp_path, scenario, case):
     """`tandem demo --one-link`: the emulator's two vehicles on one UDP port, the bridge on
     one connection; the same tolerances as the two-port demo."""
     args = cli_args("demo", "--one-link", "--no-rrd", "--out", str(tmp_path))
-    oc = fly_emulated(args, scenario, case, tmp_path)
+    # a starved machine must not let the world run ahead of the bridge (offboard loss)
+    oc = fly_emulated(args, scenario, case, tmp_path, emulator_extra=("--lockstep-timeout", "5"))
     s = oc.summary
     assert oc.delivered, oc.reason
     assert oc.state == "DONE"
