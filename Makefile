@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint format clean venv
+.PHONY: demo test bench results lint format clean venv
 
 venv: $(STAMP)
 
@@ -26,6 +26,9 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.fuzz --target emulator --frames 100000
 	$(BIN)/python -m benchmarks.fuzz --target bridge --frames 100000
 	$(BIN)/tandem netem --sweep --jobs 2 --sweep-out runs/sweep-$$(date -u +%Y%m%dT%H%M%SZ)
+
+results: $(STAMP)
+	$(BIN)/python -m benchmarks.results
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,0 +1,91 @@
+"""The README's reference-simulation tables cannot go stale: they are re-run here.
+
+`make results` (`python -m benchmarks.results`) writes them from fresh `tandem sim` runs;
+this test runs the same simulations (`simulate_batch`, the code `tandem sim` runs, bit for
+bit) and compares every cell with the README (`benchmarks.results.check_sim`: exact where
+this machine's floating-point fingerprint matches the one recorded in the README; elsewhere
+the paper law's limit-cycle samples are held to the tolerances instead).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from benchmarks.results import (
+    README,
+    SIM_HEAD,
+    check_sim,
+    numerics_fingerprint,
+    parse_markdown_rows,
+    read_blocks,
+    replace_block,
+    sim_block,
+)
+from guidance.scenarios import load_scenario
+from guidance.sim import simulate_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def fresh() -> list[dict]:
+    out = []
+    for name in ("paper-stationary", "paper-maneuvering"):
+        sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+        for law in ("paper", "smooth"):
+            out += [r.summary for r in simulate_batch([c.with_law(law) for c in sc.cases])]
+    return out
+
+
+def test_readme_sim_tables_match_a_fresh_run(fresh: list[dict]) -> None:
+    block = read_blocks(README.read_text(encoding="utf-8"))["sim"]
+    problems = check_sim(block.body, block.attrs.get("numerics"), fresh)
+    assert not problems, "README results:sim is stale; run `make results`:\n" + "\n".join(problems)
+
+
+def _edit(body: str, case: str, law: str, col: str, value: str) -> str:
+    """`body` with one table cell replaced."""
+    j = SIM_HEAD.index(col)
+    out = []
+    for line in body.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[:2] == [case, law]:
+            cells[j] = value
+            line = "| " + " | ".join(cells) + " |"
+        out.append(line)
+    return "\n".join(out)
+
+
+def test_the_check_catches_a_stale_cell(fresh: list[dict]) -> None:
+    body = sim_block(fresh)
+    fp = numerics_fingerprint()
+    assert check_sim(body, fp, fresh) == []
+    # the smooth law is reproducible anywhere: a changed cell fails with any fingerprint
+    for stamp in (fp, "another-machine"):
+        bad = _edit(body, "thetaL-90", "smooth", "t_land s", "35.99")
+        assert any("thetaL-90 smooth, t_land s" in p for p in check_sim(bad, stamp, fresh))
+    # the paper law's limit-cycle samples: exact on this machine's numerics ...
+    moved = _edit(body, "thetaL-45", "paper", "landing-angle err deg", "+0.512")
+    assert check_sim(moved, fp, fresh)
+    # ... within the tolerances where the numerics differ, and nothing beyond them
+    assert check_sim(moved, "another-machine", fresh) == []
+    outside = _edit(body, "thetaL-45", "paper", "landing-angle err deg", "+1.200")
+    assert check_sim(outside, "another-machine", fresh)
+    hard = _edit(body, "M1", "paper", "touchdown m/s", "0.2500")
+    assert check_sim(hard, "another-machine", fresh)
+    # a missing or extra row is always stale
+    rows = parse_markdown_rows(body)
+    assert len(rows) == 18
+    fewer = "\n".join(line for line in body.splitlines() if "| M5 | smooth |" not in line)
+    assert check_sim(fewer, fp, fresh)
+
+
+def test_blocks_round_trip() -> None:
+    text = "a\n<!-- results:sim numerics=x -->\nold\n<!-- /results:sim -->\nb\n"
+    new = replace_block(text, "sim", "new body", {"numerics": "y"})
+    assert new == "a\n<!-- results:sim numerics=y -->\nnew body\n<!-- /results:sim -->\nb\n"
+    assert read_blocks(new)["sim"].attrs == {"numerics": "y"}
+    with pytest.raises(ValueError, match="no <!-- results:demo"):
+        replace_block(text, "demo", "x")
