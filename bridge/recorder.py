@@ -10,7 +10,9 @@ Timelines: `t` (engagement time, vehicle clock) and `cycle`.
 
 Per-cycle rows are buffered and sent columnar (`send_columns`) once per `flush_every`
 cycles: one call per entity instead of one per entity per cycle, which keeps the 100 Hz
-loop's recording cost to microseconds. `save()` is called before anything is logged.
+loop's recording cost to microseconds. The sinks (file, spawned viewer, remote viewer) are
+set together before anything is logged, so `--connect` and `--spawn` stream live while the
+file is still written.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ SCALARS = (
 )
 VECTORS = ("a_U", "a_A", "a_B")
 POINTS = ("A", "B", "U", "P")
+SPAWN_PORT = 9876  # the port of a viewer started by --spawn (Rerun's default)
 
 
 def blueprint() -> rrb.Blueprint:
@@ -68,12 +71,18 @@ class Recorder:
     ) -> None:
         self.rec = rr.RecordingStream(name)
         self.path = Path(path) if path is not None else None
+        # every destination at once: each of save / spawn / connect_grpc alone would replace
+        # the one before (the file then stays empty while a viewer is connected)
+        sinks: list[rr.FileSink | rr.GrpcSink] = []
         if self.path is not None:
-            self.rec.save(str(self.path), default_blueprint=blueprint())
+            sinks.append(rr.FileSink(str(self.path)))
         if spawn:
-            self.rec.spawn(connect=True, default_blueprint=blueprint())
+            self.rec.spawn(port=SPAWN_PORT, connect=False)  # a local viewer (needs a display)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy"))
         if connect:
-            self.rec.connect_grpc(connect, default_blueprint=blueprint())
+            sinks.append(rr.GrpcSink(connect))
+        if sinks:
+            self.rec.set_sinks(*sinks, default_blueprint=blueprint())
         self.rec.log("/world", rr.ViewCoordinates.FRD, static=True)
         # which code made this recording (package version, git commit)
         self.rec.log(
