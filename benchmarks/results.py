@@ -72,12 +72,16 @@ def tandem_exe() -> list[str]:
 
 
 def run_tandem(args: Sequence[str], cwd: Path, timeout: float = 1800.0) -> None:
-    """Run one `tandem` command in `cwd`; raise with its output if it fails."""
+    """Run one `tandem` command in `cwd`; raise with its output if it could not run.
+
+    Exit 1 is a result, not a failure: a run that did not land softly, a Monte Carlo study
+    with failed runs, a mission not delivered. Their summaries are written and reported.
+    """
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.run(
         [*tandem_exe(), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env
     )
-    if proc.returncode != 0:
+    if proc.returncode not in (0, 1):
         raise RuntimeError(
             f"tandem {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
         )
