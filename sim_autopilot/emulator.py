@@ -7,6 +7,7 @@ import copy
 import logging
 import math
 import select
+import socket
 import threading
 import time
 import traceback
@@ -15,15 +16,13 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from sim_autopilot import geo
+from mavwire.signing import LinkSigning, SigningPolicy
 from sim_autopilot.clock import StepClock
-from sim_autopilot.commander import OFFBOARD, Commander
-from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
+from sim_autopilot.commander import OFFBOARD
+from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig
 from sim_autopilot.endpoint import Endpoint
-from sim_autopilot.params import ParamStore
+from sim_autopilot.node import Node
 from sim_autopilot.setpoint import Setpoint
-from sim_autopilot.signing import LinkSigning, SigningPolicy
-from sim_autopilot.vehicle import Targets, Vehicle
 from sim_autopilot.world import Start, World
 
 log = logging.getLogger(__name__)
@@ -49,73 +48,6 @@ class VehicleTruth:
     system_status: int
     on_ground: bool
     force: tuple[float, float, float]
-
-
-class Node:
-    """Everything one vehicle is: parameters, commander, controller, frame, faults."""
-
-    def __init__(self, index: int, vc: VehicleConfig, cfg: EmulatorConfig, world: World) -> None:
-        self.index = index
-        self.sysid = vc.sysid or index + 1
-        self.compid = 1
-        self.world = world
-        self.coupled = cfg.coupling == "rigid"
-        self.params = ParamStore(vc.merged_params())
-        self.origin = vc.origin or cfg.origin
-        n, e = geo.project(cfg.origin, self.origin.lat_deg, self.origin.lon_deg)
-        self.offset = (n, e, cfg.origin.alt_m - self.origin.alt_m)
-        p = self.pos_local()
-        self.commander = Commander(self.params, (p[0], p[1], self.ground_local()))
-        self.commander.on_ground = world.grounded[index]
-        self.home_global = self._global(self.commander.home)
-        self.vehicle = Vehicle(self.params, seed=cfg.seed * 1000 + index, yaw=vc.yaw_rad)
-        self.targets: Targets | None = None
-        self.drift_rate = (0.0, 0.0, 0.0)
-        self.drift = [0.0, 0.0, 0.0]
-        self.disturbance = [0.0, 0.0, 0.0]
-        self.got_setpoint = False
-
-    # -- frames ----------------------------------------------------------------------
-    def pos_local(self) -> list[float]:
-        p = self.world.p[self.index]
-        return [p[k] - self.offset[k] for k in range(3)]
-
-    def ground_local(self) -> float:
-        return self.world.ground_z - self.offset[2]
-
-    def estimate(self) -> tuple[list[float], list[float]]:
-        """The autopilot's position / velocity estimate in its local frame."""
-        p = self.pos_local()
-        return [p[k] + self.drift[k] for k in range(3)], list(self.world.v[self.index])
-
-    def height_above_ground(self) -> float:
-        return self.world.ground_z - self.world.p[self.index][2]
-
-    def link_force(self) -> float:
-        return self.world.link_force if self.coupled else 0.0
-
-    def _global(self, local: list[float] | tuple[float, ...]) -> tuple[float, float, float]:
-        lat, lon = geo.reproject(self.origin, local[0], local[1])
-        return lat, lon, self.origin.alt_m - local[2]
-
-    # -- commands that touch more than the commander --------------------------------
-    def set_param(self, name: str, value: float) -> bool:
-        return self.params.set(name, value)
-
-    def set_home_here(self) -> None:
-        p, _ = self.estimate()
-        self.commander.home = list(p)
-        self.home_global = self._global(p)
-
-    def set_home_global(self, lat: float, lon: float, alt: float) -> None:
-        n, e = geo.project(self.origin, lat, lon)
-        self.commander.home = [n, e, self.origin.alt_m - alt]
-        self.home_global = (lat, lon, alt)
-
-    def on_armed(self) -> None:
-        """PX4 sets home where the vehicle arms on the ground."""
-        if self.world.grounded[self.index]:
-            self.set_home_here()
 
 
 class Emulator:
@@ -156,22 +88,32 @@ class Emulator:
     def start(self) -> Emulator:
         """Bind the sockets and start the I/O and stepping thread."""
         cfg = self.config
+        shared: socket.socket | None = None
         try:
+            if cfg.one_link_bind_port is not None:
+                shared = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                shared.bind(("127.0.0.1", cfg.one_link_bind_port))
+                shared.setblocking(False)
             for i, (node, vc) in enumerate(zip(self.nodes, cfg.vehicles, strict=True)):
                 port = BASE_BIND_PORT + i if vc.bind_port is None else vc.bind_port
                 tport = BASE_TARGET_PORT + i if vc.target_port is None else vc.target_port
+                if shared is not None:
+                    tport = cfg.one_link_target_port
                 target = None if tport == -1 else ("127.0.0.1", tport)
+                key = cfg.key_of(i)
                 signing = (
                     None
-                    if cfg.signing_key is None
-                    else LinkSigning(cfg.signing_key, SigningPolicy(require=cfg.require_signing))
+                    if key is None
+                    else LinkSigning(key, SigningPolicy(require=cfg.require_signing))
                 )
                 self.endpoints.append(
-                    Endpoint(node, "127.0.0.1", port, target, cfg.lockstep, signing)
+                    Endpoint(node, "127.0.0.1", port, target, cfg.lockstep, signing, shared)
                 )
         except OSError:
             for ep in self.endpoints:
                 ep.close()
+            if shared is not None:
+                shared.close()
             self.endpoints = []
             raise
         if self._log_path:
@@ -207,6 +149,11 @@ class Emulator:
         self.stop()
 
     @property
+    def one_link(self) -> bool:
+        """All vehicles on one socket (`EmulatorConfig.one_link_bind_port`)."""
+        return self.config.one_link_bind_port is not None
+
+    @property
     def ports(self) -> list[int]:
         """The UDP port each vehicle is bound to."""
         return [ep.port for ep in self.endpoints]
@@ -217,8 +164,10 @@ class Emulator:
 
     # -- the loop --------------------------------------------------------------------
     def _run(self) -> None:
-        socks = [ep.sock for ep in self.endpoints]
-        by_sock = {ep.sock: ep for ep in self.endpoints}
+        by_sock: dict[socket.socket, list[Endpoint]] = {}
+        for ep in self.endpoints:
+            by_sock.setdefault(ep.sock, []).append(ep)
+        socks = list(by_sock)
         while not self._stop.is_set():
             try:
                 now = time.monotonic()
@@ -228,7 +177,11 @@ class Emulator:
                 readable, _, _ = select.select(socks, [], [], timeout)
                 with self._lock:
                     for s in readable:
-                        by_sock[s].drain(self.t_us)
+                        eps = by_sock[s]
+                        if len(eps) == 1:
+                            eps[0].drain(self.t_us)
+                        else:
+                            drain_shared(s, eps, self.t_us)
                     self._advance()
             except Exception:  # keep flying whatever a handler did; record it
                 msg = traceback.format_exc()
@@ -277,7 +230,7 @@ class Emulator:
                 node.vehicle.reset()
                 thrust.append(None)
             else:
-                thrust.append(node.vehicle.actuate(p, v, targets, dt))
+                thrust.append(node.vehicle.actuate(p, v, targets, dt, self.world.grounded[i]))
         self.world.step(
             dt,
             thrust,
@@ -456,3 +409,18 @@ class Emulator:
                 return True
             time.sleep(poll_s)
         return bool(predicate(self))
+
+
+def drain_shared(sock: socket.socket, endpoints: list[Endpoint], t_us: int) -> None:
+    """One socket, several vehicles (one-link mode): every datagram to every vehicle that
+    is not deaf; each takes what is addressed to it, as behind a router or on a radio."""
+    while True:
+        try:
+            data, addr = sock.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        for ep in endpoints:
+            if not ep.deaf:
+                ep.datagram(data, addr, t_us)

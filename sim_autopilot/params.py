@@ -11,6 +11,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from mavwire import px4_params
+
 REAL32 = 9  # MAV_PARAM_TYPE_REAL32
 INT32 = 6  # MAV_PARAM_TYPE_INT32
 
@@ -58,6 +60,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_Z_P", REAL32, 1.0, 0.0, 10.0, "vertical position gain [1/s]"),
     ParamSpec("MPC_Z_VEL_P_ACC", REAL32, 4.0, 0.0, 30.0, "vertical velocity P [1/s]"),
     ParamSpec("MPC_Z_VEL_I_ACC", REAL32, 2.0, 0.0, 30.0, "vertical velocity I [1/s^2]"),
+    # PX4 v1.16 stock values; used by the px4 response only
+    ParamSpec("MPC_XY_VEL_D_ACC", REAL32, 0.2, 0.0, 2.0, "horizontal velocity D [-], px4 resp."),
+    ParamSpec("MPC_Z_VEL_D_ACC", REAL32, 0.0, 0.0, 2.0, "vertical velocity D [-], px4 resp."),
+    ParamSpec("MPC_VELD_LP", REAL32, 5.0, 0.0, 10.0, "velocity derivative low-pass [Hz]"),
+    ParamSpec("COM_SPOOLUP_TIME", REAL32, 1.0, 0.0, 5.0, "motor spool-up after arming [s]"),
+    ParamSpec("MPC_TKO_RAMP_T", REAL32, 3.0, 0.0, 5.0, "take-off climb-limit ramp [s]"),
     ParamSpec("RTL_SPEED", REAL32, 5.0, 0.1, 25.0, "emulated return speed [m/s]"),
     ParamSpec(
         "SIM_RESPONSE", INT32, 0, 0, 2, "vehicle response: 0 ideal, 1 lag, 2 px4 (open loop)"
@@ -80,7 +88,7 @@ def _f32(x: float) -> float:
 def encode_wire(spec: ParamSpec, value: float) -> float:
     """The float carried in PARAM_VALUE for this value (byte-wise for INT32)."""
     if spec.ptype == INT32:
-        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        return px4_params.int_to_wire(int(value))
     return _f32(value)
 
 
@@ -90,7 +98,7 @@ def decode_wire(spec: ParamSpec, wire: float, ptype: int) -> float | None:
         return None
     if spec.ptype == INT32:
         if ptype == INT32:
-            return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+            return float(px4_params.wire_to_int(wire))
         # A client that sends the int as a plain float value (ArduPilot style).
         if math.isfinite(wire) and wire == int(wire):
             return float(int(wire))
