@@ -68,7 +68,7 @@ SOFT_MPS = 0.2
 def tandem_exe() -> list[str]:
     """The `tandem` of this interpreter's environment."""
     exe = Path(sys.executable).with_name("tandem")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "bridge.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "tandem_cli.cli"]
 
 
 def run_tandem(args: Sequence[str], cwd: Path, timeout: float = 1800.0) -> None:
