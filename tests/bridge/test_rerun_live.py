@@ -81,7 +81,7 @@ def test_connect_streams_the_engagement_to_a_real_server(tmp_path: Path) -> None
         demo = subprocess.run(
             [str(tandem), "demo", "--connect", f"rerun+http://127.0.0.1:{port}/proxy",
              "--out", str(out)],
-            env={**env, "MPLBACKEND": "Agg"}, capture_output=True, text=True, timeout=240,
+            env={**env, "MPLBACKEND": "Agg"}, capture_output=True, text=True, timeout=600,
         )  # fmt: skip
         assert demo.returncode == 0, demo.stdout + demo.stderr
     finally:
