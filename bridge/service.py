@@ -444,7 +444,7 @@ class Mission:
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors), each predicted to the
         moment the setpoint computed from it acts (`_update_latency`: its age + the
-        uplink; constant acceleration, estimated from the velocity samples). Beyond
+        uplink; by its velocity). Beyond
         `max_horizon_s` nothing is extrapolated: the state is stale, a safety stop. With
         compensation off, in lockstep both are brought to the newest vehicle clock with
         their velocities (A's and B's samples can be of different steps). The raw
@@ -463,9 +463,11 @@ class Mission:
             if self._accel_t[link.name] != kin.t_boot_ms:
                 self._accel_t[link.name] = kin.t_boot_ms
                 self._accel[link.name].update(kin.t_boot_ms * 1e-3, vel)
-            acc = self._accel[link.name].a
-            if not self.cfg.latency_compensation or acc is None:
-                acc = np.zeros(3)  # as before: velocity only
+            # velocity only: the acceleration estimated from successive velocity samples
+            # (`_accel`, reported) amplifies their noise, and predicting A and B with it
+            # broke a rigid link by 1.4 cm under load; over the horizons flown (< 0.4 s)
+            # a few m/s^2 are a few cm
+            acc = np.zeros(3)
             h = self.horizons.get(link.name, 0.0)
             if h > self.cfg.max_horizon_s:
                 why = horizon_problem(link.name, h, self.cfg.max_horizon_s)
