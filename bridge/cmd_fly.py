@@ -85,6 +85,20 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
     p.add_argument(
+        "--no-keeper",
+        dest="keeper",
+        action="store_false",
+        help="track mode without formation keeping (open reference, no link feedback or "
+        "drag feed-forward)",
+    )
+    p.add_argument(
+        "--envelope-margin",
+        type=float,
+        default=0.7,
+        help="share of the vehicles' lateral acceleration (tilt, drag) a mission may plan "
+        "with; beyond it v_max and a_max are derated",
+    )
+    p.add_argument(
         "--set-failsafe-hold",
         action="store_true",
         help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles",
@@ -165,6 +179,8 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
         "set_failsafe_hold": args.set_failsafe_hold,
+        "keeper": getattr(args, "keeper", True),
+        "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)
     return MissionConfig(**kw)

@@ -32,7 +32,7 @@ import os
 import select
 import struct
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,6 +46,7 @@ import contextlib
 from pymavlink import mavutil
 
 from bridge.frames import Geodetic, origin_from_home
+from guidance.gnss import fix_velocity
 from sim_autopilot.signing import LinkSigning, SigningPolicy, Verdict, frame_info
 
 mavutil.set_dialect("common")
@@ -122,6 +123,17 @@ class Kinematics:
     t_rx: float  # local monotonic arrival time, s
 
 
+@dataclass(frozen=True)
+class GnssFix:
+    """One GPS_RAW_INT fix (3D or better): where and how fast the receiver says it is."""
+
+    t_s: float  # the fix's time on the vehicle clock (time_usec), s
+    lat_deg: float
+    lon_deg: float
+    vel_ne: np.ndarray | None  # (2,) m/s north, east; None when unknown
+    t_rx: float
+
+
 @dataclass
 class Setpoint:
     """A SET_POSITION_TARGET_LOCAL_NED in the vehicle's own LOCAL_NED frame.
@@ -172,6 +184,10 @@ class AutopilotLink:
         self.sysid: int | None = None
         self.heartbeat: Heartbeat | None = None
         self.kin: Kinematics | None = None
+        # recent LOCAL_POSITION_NED samples (t_boot s, n, e, vn, ve): the estimate at a
+        # GNSS fix's time (guidance.gnss); ~3 s at 100 Hz
+        self.kin_history: deque[tuple[float, float, float, float, float]] = deque(maxlen=300)
+        self.gnss: GnssFix | None = None
         self.landed_state = LANDED_UNDEFINED
         self.origin: Geodetic | None = None
         self.origin_source = ""
@@ -323,6 +339,16 @@ class AutopilotLink:
                 t_rx=now,
             )
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
+            self.kin_history.append((msg.time_boot_ms * 1e-3, *vals[:2], *vals[3:5]))
+        elif mtype == "GPS_RAW_INT":
+            if msg.fix_type >= 3:
+                self.gnss = GnssFix(
+                    msg.time_usec * 1e-6,
+                    msg.lat * 1e-7,
+                    msg.lon * 1e-7,
+                    fix_velocity(msg.vel, msg.cog),
+                    now,
+                )
         elif mtype == "COMMAND_ACK":
             self._acks.append((msg.command, msg.result, now))
             del self._acks[:-MAX_KEPT]  # a vehicle acking what we never sent: bounded
@@ -587,6 +613,9 @@ def implausible(msg: Any) -> str | None:
             return "non-finite"
         if max(map(abs, pos)) > POS_MAX_M or max(map(abs, vel)) > VEL_MAX_MPS:
             return "out of range"
+    elif mtype == "GPS_RAW_INT" and msg.fix_type >= 3:
+        if not (abs(msg.lat) <= 900_000_000 and abs(msg.lon) <= 1_800_000_000):
+            return "position out of range"
     elif mtype == "HOME_POSITION":
         xyz = (msg.x, msg.y, msg.z)
         if not all(math.isfinite(v) and abs(v) <= POS_MAX_M for v in xyz):

@@ -48,6 +48,9 @@ from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from guidance.controller import Guidance
 from guidance.engagement import relative_state, wrap
+from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
+from guidance.formation import FormationKeeper
+from guidance.gnss import GnssCorrection, at_time
 from guidance.reference import FormationReference, terminal_command
 from guidance.scenarios import Case
 
@@ -104,6 +107,16 @@ class MissionConfig:
     track_feedback: str = "reference"
     set_failsafe_hold: bool = False
     check_params: bool = True
+    # track mode: formation keeping (reference closed on the measured formation, link
+    # feedback, drag feed-forward: guidance.formation); off = the open trajectory generator
+    keeper: bool = True
+    # share of the vehicles' lateral acceleration the mission may plan with
+    # (guidance.envelope.fit_limits); missions beyond it are derated
+    envelope_margin: float = 0.7
+    # correct each vehicle's local estimate by its raw GNSS fix (guidance.gnss); the fix's
+    # delay behind its time stamp (0 for PX4 SIH, ~EKF2_GPS_DELAY for a real receiver)
+    gnss_correction: bool = True
+    gnss_delay_s: float = 0.0
     t_max_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -133,6 +146,9 @@ class MissionConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        m = self.envelope_margin
+        if not (math.isfinite(m) and 0.0 < m <= 1.0):
+            raise ValueError(f"envelope_margin: must be in (0, 1] (got {m!r})")
         v = self.platform_future_tolerance_s
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
@@ -219,6 +235,14 @@ class Mission:
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
         self.reference: FormationReference | None = None
+        self.keeper = FormationKeeper()
+        self._closed_ms = -1
+        self.envelope_fit: dict[str, Any] = {}
+        self.keeper_info: dict[str, float] = {}
+        self.gnss = {link.name: GnssCorrection() for link in (link_a, link_b)}
+        # per cycle (track mode, keeper on): time, link error, A/B shifts, GNSS offsets,
+        # measured and commanded positions (keeper.npz)
+        self.keeper_rows: list[tuple[float, ...]] = []
         self.down_ref = 0.0
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
@@ -366,6 +390,8 @@ class Mission:
             if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
                 link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
                 link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
+                if self.cfg.gnss_correction:
+                    link.set_message_interval(24, 10.0, tick=self._stream)  # GPS_RAW_INT
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -389,6 +415,7 @@ class Mission:
         different steps, and at 25 m/s 50 ms is 1.25 m of false link stretch. The shift
         is bounded by the telemetry timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
+        self._update_gnss()
         out = []
         now_ms = self.now_ms()
         for link in self.links:
@@ -398,9 +425,38 @@ class Mission:
             if self.cfg.lockstep:
                 lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
                 pos = pos + link.kin.vel * lag
-            out.append(pos)
-            out.append(link.kin.vel.copy())
+            corr = self.gnss[link.name]
+            out.append(corr.position(pos))
+            out.append(corr.velocity(link.kin.vel))
         return out[0], out[1], out[2], out[3]
+
+    def _update_gnss(self) -> None:
+        """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
+        if not self.cfg.gnss_correction or self.frame is None:
+            return
+        for link in self.links:
+            fix, hist = link.gnss, link.kin_history
+            if fix is None or link.origin is None or len(hist) < 2:
+                continue
+            h = np.asarray(hist)
+            t = fix.t_s - self.cfg.gnss_delay_s
+            est = at_time(h[:, 0], h[:, 1:], t)
+            if est is None:
+                continue
+            est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
+            fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
+            self.gnss[link.name].update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+
+    def _veh(self, link: AutopilotLink, pos: np.ndarray) -> np.ndarray:
+        """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
+        p = np.array(pos, dtype=float)
+        p[:2] += self.gnss[link.name].offset
+        return p
+
+    def _veh_vel(self, link: AutopilotLink, vel: np.ndarray) -> np.ndarray:
+        v = np.array(vel, dtype=float)
+        v[:2] += self.gnss[link.name].vel_offset
+        return v
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.frame is not None
@@ -460,8 +516,50 @@ class Mission:
             self._check_limits()
         self._goto("ARM", "preflight passed")
 
+    def _drag(self, link: AutopilotLink) -> tuple[float, str]:
+        """The vehicle's linear drag over mass (1/s) and where it came from.
+
+        The project's emulator states it (SIM_KDV, per unit mass); PX4's SIH simulator
+        has SIH_KDV (N s/m) and SIH_MASS (kg); a real vehicle has neither: 0, said so."""
+        kdv = link.get_param("SIM_KDV", timeout=0.5, tick=self._stream)
+        if kdv is not None:
+            return float(kdv), "SIM_KDV"
+        kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
+        if kdv is not None:
+            mass = link.get_param("SIH_MASS", timeout=1.0, tick=self._stream)
+            if mass is not None and mass > 0.0:
+                return float(kdv) / float(mass), "SIH_KDV / SIH_MASS"
+            return float(kdv), "SIH_KDV (SIH_MASS unread: 1 kg assumed)"
+        return 0.0, "unknown (no SIM_KDV or SIH_KDV): no drag feed-forward, none in the envelope"
+
+    def _fit_envelope(self, caps: list[VehicleCapability]) -> None:
+        """Derate the mission's v_max, a_max into what the vehicles can fly, or refuse."""
+        from dataclasses import replace
+
+        case = self.case
+        margin = self.cfg.envelope_margin if max(c.drag_per_s for c in caps) > 0.0 else 1.0
+        fit = fit_limits(case.limits, caps, margin)
+        self.envelope_fit = fit.as_dict()
+        for note in fit.notes:
+            self._event(f"envelope: {note}", "WARN")
+        if fit.derated:
+            self.case = replace(case, limits=fit.limits)
+            self.guidance = Guidance(self.case, self.cfg.dt)
+        env = self.case.envelope
+        self._event(
+            f"envelope: v_max {fit.limits.v_max:.3g} m/s, a_max {fit.limits.a_max:.3g} m/s^2 "
+            f"(|v_U| <= {env.v_u_max:.3g} m/s, |a_U| <= {env.a_u_max:.3g} m/s^2; lateral "
+            f"{fit.a_lateral:.3g} m/s^2, drag {fit.drag_per_s:.3g} /s)"
+        )
+        if case.kind == "maneuvering":
+            try:
+                check_mission(env, case.maneuver.speed_cap, case.a_p_max)
+            except EnvelopeError as exc:
+                raise SafetyStop(f"preflight: mission beyond the vehicles: {exc}") from None
+
     def _check_limits(self) -> None:
         lim = self.case.limits
+        caps: list[VehicleCapability] = []
         for link in self.links:
             vals = {
                 n: link.get_param(n, tick=self._stream)
@@ -506,12 +604,21 @@ class Mission:
                         f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})"
                     )
                 vals["COM_OBL_RC_ACT"] = 5.0
+            drag, source = self._drag(link)
+            self.params_read[f"{link.name}.drag_per_s"] = drag
+            self._event(f"{link.name}: linear drag {drag:g} /s ({source})")
+            caps.append(VehicleCapability(tilt, drag, v_max, a_hor, name=link.name))
+            if link is self.a:
+                self.keeper.drag_a = drag
+            else:
+                self.keeper.drag_b = drag
             act = int(vals["COM_OBL_RC_ACT"] or 0)
             self._event(
                 f"{link.name}: on offboard link loss ({vals['COM_OF_LOSS_T']:g} s without "
                 f"setpoints) PX4 switches to {OBL_ACTIONS.get(act, f'action {act}')} "
                 f"(COM_OBL_RC_ACT = {act})"
             )
+        self._fit_envelope(caps)
 
     def _platform_min_stamp(self) -> int:
         # the publisher stamps on period boundaries; the newest one is within a period
@@ -526,7 +633,10 @@ class Mission:
             target = p.copy()
             if down is not None:
                 target[2] = down
-            return lambda: sp.position(frame, link.origin, target)
+            target = self._veh(link, target)
+            return lambda: sp.position(
+                frame, link.origin, target, 0.0, self.gnss[link.name].vel_offset.copy()
+            )
 
         return make(self.a, p_a), make(self.b, p_b)
 
@@ -621,7 +731,7 @@ class Mission:
             pp, vp, ap = self._platform()
             self._check_geometry(pa, pb)
             if self.state == "TAKEOFF":
-                self._takeoff_cycle(pa, pb, target_down)
+                self._takeoff_cycle(pa, pb, target_down, va, vb)
             elif self.state in ("GUIDANCE", "TERMINAL"):
                 t0 = time.perf_counter()
                 self._guidance_cycle(pa, va, pb, vb, pp, vp, ap, target_down)
@@ -668,7 +778,14 @@ class Mission:
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
 
-    def _takeoff_cycle(self, pa: np.ndarray, pb: np.ndarray, target_down: float) -> None:
+    def _takeoff_cycle(
+        self,
+        pa: np.ndarray,
+        pb: np.ndarray,
+        target_down: float,
+        va: np.ndarray | None = None,
+        vb: np.ndarray | None = None,
+    ) -> None:
         assert self.frame is not None
         cfg = self.cfg
         self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
@@ -676,10 +793,36 @@ class Mission:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
         v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        self._send_pair(
-            sp.position(self.frame, self.a.origin, np.array([ta[0], ta[1], self.down_ref]), v_down),
-            sp.position(self.frame, self.b.origin, np.array([tb[0], tb[1], self.down_ref]), v_down),
-        )
+        if cfg.keeper and cfg.setpoint_mode == "track":
+            # the formation kept from the ground up: a still reference at the take-off
+            # positions, closed and corrected as in guidance (guidance.formation)
+            xa, xb = ned_to_paper(pa), ned_to_paper(pb)
+            xva = ned_to_paper(va) if va is not None else np.zeros(2)
+            xvb = ned_to_paper(vb) if vb is not None else np.zeros(2)
+            if self.reference is None:
+                self.reference = FormationReference.from_uavs(
+                    ned_to_paper(ta), np.zeros(2), ned_to_paper(tb), np.zeros(2),
+                    self.case.link.L, self.case.link.sigma,
+                )  # fmt: skip
+            z = np.zeros(2)
+            self._command(xa, xva, xb, xvb, z, 0.0, z, z, self.down_ref, v_down)
+        else:
+            self._send_pair(
+                sp.position(
+                    self.frame,
+                    self.a.origin,
+                    self._veh(self.a, [ta[0], ta[1], self.down_ref]),
+                    v_down,
+                    self.gnss[self.a.name].vel_offset,
+                ),
+                sp.position(
+                    self.frame,
+                    self.b.origin,
+                    self._veh(self.b, [tb[0], tb[1], self.down_ref]),
+                    v_down,
+                    self.gnss[self.b.name].vel_offset,
+                ),
+            )
         ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
         still = all(
             link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
@@ -882,10 +1025,54 @@ class Mission:
             return
         ref = self._reference(xa, xva, xb, xvb)
         ref.advance(a_u, alpha, self._cycle_dt)
-        ra, rb = ref.uavs(a_u, alpha)
+        if self.cfg.keeper:
+            kept = self.keeper.setpoints(ref, a_u, alpha, xa, xva, xb, xvb, self._cycle_dt)
+            ra_raw, rb_raw = ref.uavs(a_u, alpha)
+            ra, rb = kept.a, kept.b
+            info = self.keeper_info
+            info["max_length_error_m"] = max(
+                info.get("max_length_error_m", 0.0), abs(kept.length_error)
+            )
+            info["max_link_error_m"] = max(
+                info.get("max_link_error_m", 0.0), float(np.hypot(*kept.link_error))
+            )
+            oa, ob = self.gnss[self.a.name], self.gnss[self.b.name]
+            row = (
+                self.now_s(),
+                *kept.link_error,
+                *(kept.a.pos - ra_raw.pos),
+                *(kept.b.pos - rb_raw.pos),
+                *oa.offset,
+                *ob.offset,
+                *oa.vel_offset,
+                *ob.vel_offset,
+                *xa,
+                *xb,
+                *kept.a.pos,
+                *kept.b.pos,
+            )
+            self.keeper_rows.append(tuple(float(x) for x in row))
+        else:
+            ra, rb = ref.uavs(a_u, alpha)
         self._send_pair(
-            sp.track(f, self.a.origin, ra.pos, ra.vel, ra.acc, down, v_down),
-            sp.track(f, self.b.origin, rb.pos, rb.vel, rb.acc, down, v_down),
+            sp.track(
+                f,
+                self.a.origin,
+                self._veh(self.a, ra.pos),
+                self._veh_vel(self.a, ra.vel),
+                ra.acc,
+                down,
+                v_down,
+            ),
+            sp.track(
+                f,
+                self.b.origin,
+                self._veh(self.b, rb.pos),
+                self._veh_vel(self.b, rb.vel),
+                rb.acc,
+                down,
+                v_down,
+            ),
         )
 
     def _reference(
@@ -893,6 +1080,10 @@ class Mission:
     ) -> FormationReference:
         """The formation reference, anchored (again) at the measured UAVs when off."""
         ref, case = self.reference, self.case
+        if ref is not None and self.cfg.keeper and self._closed_ms != self.last_cycle_ms:
+            # once per cycle: closed on the measured formation (guidance.formation)
+            self._closed_ms = self.last_cycle_ms
+            ref = self.reference = self.keeper.close(ref, xa, xva, xb, xvb, self._cycle_dt)
         if ref is not None and ref.tracking_error(xa, xb) <= self.cfg.reanchor_m:
             return ref
         if ref is not None:
@@ -913,7 +1104,8 @@ class Mission:
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
                 target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, target), link.last_t_boot_ms
+                    sp.position(self.frame, link.origin, self._veh(link, target)),
+                    link.last_t_boot_ms,
                 )
                 if self.now_ms() % 100 < 10:
                     link.send_command(400, (0.0,))
@@ -1108,6 +1300,10 @@ class Mission:
                 "lockstep": self.cfg.lockstep,
                 "rate_hz": self.cfg.rate_hz,
                 "terminal": self.terminal_info,
+                "envelope_fit": self.envelope_fit,
+                "formation_keeper": {"on": self.cfg.keeper, **self.keeper_info}
+                if self.cfg.setpoint_mode == "track"
+                else None,
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
@@ -1128,6 +1324,8 @@ class Mission:
         write_json(self.out / "summary.json", summary)
         if series:
             write_series(self.out / "series.npz", series)
+        if self.keeper_rows:
+            np.save(self.out / "keeper.npy", np.asarray(self.keeper_rows))
         if self.rec is not None:
             self.rec.close()
         return summary

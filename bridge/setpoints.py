@@ -66,8 +66,13 @@ def hold() -> Setpoint:
 
 
 def position(
-    frame: CommonFrame, origin: Geodetic, pos_ned: np.ndarray, v_down: float = 0.0
+    frame: CommonFrame,
+    origin: Geodetic,
+    pos_ned: np.ndarray,
+    v_down: float = 0.0,
+    vel_ne: np.ndarray | None = None,
 ) -> Setpoint:
-    """A position (common NED) with a vertical velocity feed-forward."""
+    """A position (common NED) with a vertical (and horizontal) velocity feed-forward."""
     p = frame.to_local(origin, np.asarray(pos_ned, float))
-    return Setpoint(MASK_POSITION_VEL, pos=p, vel=np.array([0.0, 0.0, v_down]))
+    vn, ve = (0.0, 0.0) if vel_ne is None else (float(vel_ne[0]), float(vel_ne[1]))
+    return Setpoint(MASK_POSITION_VEL, pos=p, vel=np.array([vn, ve, v_down]))

@@ -39,7 +39,7 @@ from guidance.reference import FormationReference, UavReference
 class KeeperGains:
     """Gains of the formation keeper (defaults measured on PX4 SIH, stock parameters)."""
 
-    k_pull: float = 0.3  # 1/s: the reference's drift towards the measured formation
+    k_pull: float = 0.1  # 1/s: the reference's drift towards the measured formation
     max_offset_m: float = 1.0  # |p_U,ref - p_U| bound
     max_v_offset_mps: float = 2.0  # |v_U,ref - v_U| bound
     max_xi_offset: float = 0.25  # rad, |xi_ref - xi| bound
@@ -48,12 +48,15 @@ class KeeperGains:
     k_v: float = 0.5  # relative velocity shift per m/s of relative velocity error
     i_max_m: float = 0.6  # bound of the integral's shift
     shift_max_m: float = 1.5  # bound of the total relative shift
+    k_abs_p: float = 0.5  # each vehicle's own position shift per metre of its error
+    k_abs_i: float = 0.3  # 1/s, its integral (the autopilot has none on position)
+    abs_max_m: float = 1.0  # bound of each vehicle's own shift
 
     def __post_init__(self) -> None:
         for n, v in self.__dict__.items():
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{n}: must be finite and >= 0 (got {v!r})")
-        for n in ("max_offset_m", "max_v_offset_mps", "max_xi_offset", "shift_max_m"):
+        for n in ("max_offset_m", "max_v_offset_mps", "max_xi_offset", "shift_max_m", "abs_max_m"):
             if getattr(self, n) <= 0.0:
                 raise ValueError(f"{n}: must be > 0 (got {getattr(self, n)!r})")
 
@@ -154,6 +157,15 @@ class FormationKeeper:
     bias_a: np.ndarray = field(default_factory=lambda: np.zeros(2))
     bias_b: np.ndarray = field(default_factory=lambda: np.zeros(2))
     integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    integral_a: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    integral_b: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def _own(self, err: np.ndarray, integ: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """A vehicle's own PI shift on its position error (bounded, clamped integral)."""
+        g = self.gains
+        integ = integ + err * dt
+        integ = _bound(integ, g.abs_max_m / g.k_abs_i) if g.k_abs_i > 0.0 else np.zeros(2)
+        return _bound(g.k_abs_p * err + g.k_abs_i * integ, g.abs_max_m), integ
 
     def close(
         self,
@@ -189,6 +201,9 @@ class FormationKeeper:
         self.integral = corr.integral
         sa, sb = split(corr.shift, ref.sigma)
         wa, wb = split(corr.vel, ref.sigma)
+        oa, self.integral_a = self._own(ra.pos - np.asarray(p_a, float), self.integral_a, dt)
+        ob, self.integral_b = self._own(rb.pos - np.asarray(p_b, float), self.integral_b, dt)
+        sa, sb = sa + oa, sb + ob
         acc_a = ra.acc + drag_feedforward(ra.vel + wa, self.drag_a, self.bias_a)
         acc_b = rb.acc + drag_feedforward(rb.vel + wb, self.drag_b, self.bias_b)
         out_a = UavReference(ra.pos + sa, ra.vel + wa, acc_a)
@@ -198,3 +213,5 @@ class FormationKeeper:
 
     def reset(self) -> None:
         self.integral = np.zeros(2)
+        self.integral_a = np.zeros(2)
+        self.integral_b = np.zeros(2)
