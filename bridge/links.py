@@ -188,6 +188,7 @@ class AutopilotLink:
         # GNSS fix's time (guidance.gnss); ~3 s at 100 Hz
         self.kin_history: deque[tuple[float, float, float, float, float]] = deque(maxlen=300)
         self.gnss: GnssFix | None = None
+        self.gnss_fixes: deque[GnssFix] = deque(maxlen=50)  # the recent ones, oldest first
         self.landed_state = LANDED_UNDEFINED
         self.origin: Geodetic | None = None
         self.origin_source = ""
@@ -349,6 +350,7 @@ class AutopilotLink:
                     fix_velocity(msg.vel, msg.cog),
                     now,
                 )
+                self.gnss_fixes.append(self.gnss)
         elif mtype == "COMMAND_ACK":
             self._acks.append((msg.command, msg.result, now))
             del self._acks[:-MAX_KEPT]  # a vehicle acking what we never sent: bounded

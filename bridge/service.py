@@ -58,6 +58,7 @@ G = 9.80665
 ANGLE_TOL_DEG = 1.0  # SPEC 5: landing-angle and link errors under 1 deg
 TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
 TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
+LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
 FLYING = ("ARM", "TAKEOFF", "GUIDANCE", "TERMINAL")
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
@@ -108,14 +109,18 @@ class MissionConfig:
     set_failsafe_hold: bool = False
     check_params: bool = True
     # track mode: formation keeping (reference closed on the measured formation, link
-    # feedback, drag feed-forward: guidance.formation); off = the open trajectory generator
-    keeper: bool = True
+    # feedback, drag feed-forward: guidance.formation); "off" = the open trajectory
+    # generator; "auto": on unless the vehicles are the project's emulator (exact estimates;
+    # with its rigid payload the link feedback would only add internal force)
+    keeper: str = "auto"
     # share of the vehicles' lateral acceleration the mission may plan with
     # (guidance.envelope.fit_limits); missions beyond it are derated
     envelope_margin: float = 0.7
     # correct each vehicle's local estimate by its raw GNSS fix (guidance.gnss); the fix's
     # delay behind its time stamp (0 for PX4 SIH, ~EKF2_GPS_DELAY for a real receiver)
-    gnss_correction: bool = True
+    # "auto": on unless the vehicle is the project's emulator (it answers SIM_KDV; its
+    # estimate is its state)
+    gnss_correction: str = "auto"
     gnss_delay_s: float = 0.0
     t_max_s: float | None = None
 
@@ -146,6 +151,12 @@ class MissionConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
+        if self.keeper not in ("auto", "on", "off"):
+            raise ValueError(f"keeper: must be 'auto', 'on' or 'off' (got {self.keeper!r})")
+        if self.gnss_correction not in ("auto", "on", "off"):
+            raise ValueError(
+                f"gnss_correction: must be 'auto', 'on' or 'off' (got {self.gnss_correction!r})"
+            )
         m = self.envelope_margin
         if not (math.isfinite(m) and 0.0 < m <= 1.0):
             raise ValueError(f"envelope_margin: must be in (0, 1] (got {m!r})")
@@ -240,6 +251,8 @@ class Mission:
         self.envelope_fit: dict[str, Any] = {}
         self.keeper_info: dict[str, float] = {}
         self.gnss = {link.name: GnssCorrection() for link in (link_a, link_b)}
+        self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        self._keeper_on = cfg.keeper != "off"  # "auto" is settled in the preflight
         # per cycle (track mode, keeper on): time, link error, A/B shifts, GNSS offsets,
         # measured and commanded positions (keeper.npz)
         self.keeper_rows: list[tuple[float, ...]] = []
@@ -318,6 +331,7 @@ class Mission:
         for link in self.links:
             link.poll()
             link.send_heartbeat()
+        self._update_gnss()  # no fix is skipped while a verb waits
         if self.standing is None:
             return
         now = time.monotonic()
@@ -390,7 +404,7 @@ class Mission:
             if not self.cfg.lockstep:  # in lockstep LOCAL_POSITION_NED comes every step
                 link.set_message_interval(32, self.cfg.rate_hz, tick=self._stream)
                 link.set_message_interval(245, 5.0, tick=self._stream)  # EXTENDED_SYS_STATE
-                if self.cfg.gnss_correction:
+                if self.cfg.gnss_correction != "off":
                     link.set_message_interval(24, 10.0, tick=self._stream)  # GPS_RAW_INT
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
@@ -425,6 +439,11 @@ class Mission:
             if self.cfg.lockstep:
                 lag = min(max(now_ms - link.kin.t_boot_ms, 0) * 1e-3, self.cfg.telemetry_timeout_s)
                 pos = pos + link.kin.vel * lag
+            else:
+                # real time: both at this instant too (a starved host or one vehicle's late
+                # stream would compare A and B of different moments: false stretch)
+                lag = min(max(time.monotonic() - link.kin.t_rx, 0.0), self.cfg.telemetry_timeout_s)
+                pos = pos + link.kin.vel * lag
             corr = self.gnss[link.name]
             out.append(corr.position(pos))
             out.append(corr.velocity(link.kin.vel))
@@ -432,20 +451,24 @@ class Mission:
 
     def _update_gnss(self) -> None:
         """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
-        if not self.cfg.gnss_correction or self.frame is None:
+        if not self._gnss_on or self.frame is None:
             return
         for link in self.links:
-            fix, hist = link.gnss, link.kin_history
-            if fix is None or link.origin is None or len(hist) < 2:
+            hist, corr = link.kin_history, self.gnss[link.name]
+            if link.origin is None or len(hist) < 2:
                 continue
-            h = np.asarray(hist)
-            t = fix.t_s - self.cfg.gnss_delay_s
-            est = at_time(h[:, 0], h[:, 1:], t)
-            if est is None:
-                continue
-            est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
-            fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
-            self.gnss[link.name].update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+            h: np.ndarray | None = None
+            for fix in link.gnss_fixes:  # every fix not yet used, oldest first
+                t = fix.t_s - self.cfg.gnss_delay_s
+                if corr.t_last is not None and t <= corr.t_last:
+                    continue
+                h = np.asarray(hist) if h is None else h
+                est = at_time(h[:, 0], h[:, 1:], t)
+                if est is None:
+                    continue
+                est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
+                fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
+                corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
 
     def _veh(self, link: AutopilotLink, pos: np.ndarray) -> np.ndarray:
         """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
@@ -523,6 +546,11 @@ class Mission:
         has SIH_KDV (N s/m) and SIH_MASS (kg); a real vehicle has neither: 0, said so."""
         kdv = link.get_param("SIM_KDV", timeout=0.5, tick=self._stream)
         if kdv is not None:
+            if self.cfg.gnss_correction == "auto":
+                self._gnss_on = False  # the emulator: its estimate is its state
+                self.gnss = {n: GnssCorrection() for n in self.gnss}
+            if self.cfg.keeper == "auto":
+                self._keeper_on = False
             return float(kdv), "SIM_KDV"
         kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
         if kdv is not None:
@@ -793,7 +821,7 @@ class Mission:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
         v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        if cfg.keeper and cfg.setpoint_mode == "track":
+        if self._keeper_on and cfg.setpoint_mode == "track":
             # the formation kept from the ground up: a still reference at the take-off
             # positions, closed and corrected as in guidance (guidance.formation)
             xa, xb = ned_to_paper(pa), ned_to_paper(pb)
@@ -1025,7 +1053,7 @@ class Mission:
             return
         ref = self._reference(xa, xva, xb, xvb)
         ref.advance(a_u, alpha, self._cycle_dt)
-        if self.cfg.keeper:
+        if self._keeper_on:
             kept = self.keeper.setpoints(ref, a_u, alpha, xa, xva, xb, xvb, self._cycle_dt)
             ra_raw, rb_raw = ref.uavs(a_u, alpha)
             ra, rb = kept.a, kept.b
@@ -1080,7 +1108,7 @@ class Mission:
     ) -> FormationReference:
         """The formation reference, anchored (again) at the measured UAVs when off."""
         ref, case = self.reference, self.case
-        if ref is not None and self.cfg.keeper and self._closed_ms != self.last_cycle_ms:
+        if ref is not None and self._keeper_on and self._closed_ms != self.last_cycle_ms:
             # once per cycle: closed on the measured formation (guidance.formation)
             self._closed_ms = self.last_cycle_ms
             ref = self.reference = self.keeper.close(ref, xa, xva, xb, xvb, self._cycle_dt)
@@ -1103,8 +1131,12 @@ class Mission:
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
                 target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
+                # a descent-rate feed-forward too: PX4's land detector sees ground contact
+                # only while the vertical velocity setpoint asks a descent of at least
+                # 0.9 MPC_LAND_SPEED (0.7 m/s); without it PX4 stays "in air" and refuses
+                # the disarm (measured on PX4 SIH)
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, self._veh(link, target)),
+                    sp.position(self.frame, link.origin, self._veh(link, target), LAND_PUSH_MPS),
                     link.last_t_boot_ms,
                 )
                 if self.now_ms() % 100 < 10:
@@ -1301,7 +1333,7 @@ class Mission:
                 "rate_hz": self.cfg.rate_hz,
                 "terminal": self.terminal_info,
                 "envelope_fit": self.envelope_fit,
-                "formation_keeper": {"on": self.cfg.keeper, **self.keeper_info}
+                "formation_keeper": {"on": self._keeper_on, **self.keeper_info}
                 if self.cfg.setpoint_mode == "track"
                 else None,
                 "safety": self.safety,

@@ -150,10 +150,10 @@ def fit_limits(limits: Limits, caps: Sequence[VehicleCapability], eta: float = E
 
 
 def check_mission(
-    envelope: Envelope, platform_speed: float, platform_accel: float, margin: float = 1.2
+    envelope: Envelope, platform_speed: float, platform_accel: float, margin: float = 1.0
 ) -> None:
-    """EnvelopeError unless U may fly `margin` times faster and accelerate `margin` times
-    harder than the platform (a platform U cannot outrun is never caught)."""
+    """EnvelopeError unless U may fly faster and accelerate harder than `margin` times the
+    platform (a platform U cannot outrun is never caught)."""
     if platform_speed * margin >= envelope.v_u_max:
         raise EnvelopeError(
             f"platform speed {platform_speed:g} m/s: U may fly only {envelope.v_u_max:.3g} m/s "

@@ -48,9 +48,9 @@ class KeeperGains:
     k_v: float = 0.5  # relative velocity shift per m/s of relative velocity error
     i_max_m: float = 0.6  # bound of the integral's shift
     shift_max_m: float = 1.5  # bound of the total relative shift
-    k_abs_p: float = 0.5  # each vehicle's own position shift per metre of its error
+    k_abs_p: float = 0.5  # both vehicles' common shift per metre of U's error
     k_abs_i: float = 0.3  # 1/s, its integral (the autopilot has none on position)
-    abs_max_m: float = 1.0  # bound of each vehicle's own shift
+    abs_max_m: float = 1.0  # bound of the common shift
 
     def __post_init__(self) -> None:
         for n, v in self.__dict__.items():
@@ -157,11 +157,10 @@ class FormationKeeper:
     bias_a: np.ndarray = field(default_factory=lambda: np.zeros(2))
     bias_b: np.ndarray = field(default_factory=lambda: np.zeros(2))
     integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    integral_a: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    integral_b: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    integral_u: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def _own(self, err: np.ndarray, integ: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """A vehicle's own PI shift on its position error (bounded, clamped integral)."""
+        """The common PI shift on U's position error (bounded, clamped integral)."""
         g = self.gains
         integ = integ + err * dt
         integ = _bound(integ, g.abs_max_m / g.k_abs_i) if g.k_abs_i > 0.0 else np.zeros(2)
@@ -201,9 +200,11 @@ class FormationKeeper:
         self.integral = corr.integral
         sa, sb = split(corr.shift, ref.sigma)
         wa, wb = split(corr.vel, ref.sigma)
-        oa, self.integral_a = self._own(ra.pos - np.asarray(p_a, float), self.integral_a, dt)
-        ob, self.integral_b = self._own(rb.pos - np.asarray(p_b, float), self.integral_b, dt)
-        sa, sb = sa + oa, sb + ob
+        # U's own error moves both alike (a translation: no internal force on a rigid
+        # payload, no change of the link)
+        p_u = (1.0 - ref.sigma) * np.asarray(p_a, float) + ref.sigma * np.asarray(p_b, float)
+        ou, self.integral_u = self._own(ref.p_u - p_u, self.integral_u, dt)
+        sa, sb = sa + ou, sb + ou
         acc_a = ra.acc + drag_feedforward(ra.vel + wa, self.drag_a, self.bias_a)
         acc_b = rb.acc + drag_feedforward(rb.vel + wb, self.drag_b, self.bias_b)
         out_a = UavReference(ra.pos + sa, ra.vel + wa, acc_a)
@@ -213,5 +214,4 @@ class FormationKeeper:
 
     def reset(self) -> None:
         self.integral = np.zeros(2)
-        self.integral_a = np.zeros(2)
-        self.integral_b = np.zeros(2)
+        self.integral_u = np.zeros(2)

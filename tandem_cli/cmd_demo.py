@@ -9,8 +9,9 @@ exits 1 unless every payload was delivered. Stops everything it started, also on
 `--signing-key FILE` signs both ways: the emulator gets the key with `--require-signing`.
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
-are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
-0.2 /s); with stock PX4 limits the preflight refuses the mission, naming the parameter.
+are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 75 deg, drag SIM_KDV =
+0.2 /s, the whole tilt budget planned) and the demo says so in its output; with stock PX4
+vehicles the preflight derates such a mission into their envelope (guidance/envelope.py).
 """
 
 from __future__ import annotations
@@ -35,7 +36,16 @@ from tandem_cli.procs import free_port, start_emulator, start_platform
 
 STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
 MOVING = ("scenarios/paper-maneuvering.toml", "M1")
-VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "SIM_KDV=0.2")
+VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=75", "SIM_KDV=0.2")
+# why the demo's vehicles are not stock (printed with every demo run)
+CAPABLE_NOTE = (
+    "note: the paper's mission asks 25 m/s and 25 m/s^2 of each vehicle; a stock PX4 SIH "
+    "quadrotor (45 deg tilt, drag 1 /s) has about 9.8 - v m/s^2 at speed v and flies at most "
+    "~5 m/s with 2 m/s^2 in formation (scenarios/px4-*.toml; tandem fly derates a mission "
+    "beyond a vehicle's envelope). The demo's emulated vehicles are a capable quadrotor "
+    "instead: MPC_TILTMAX_AIR = 75 deg, drag SIM_KDV = 0.2 /s, the whole tilt budget "
+    "planned (--envelope-margin 1)."
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -52,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"emulated vehicle parameter (default {' '.join(VEHICLE_PARAMS)})",
     )
     add_mission_arguments(p)
-    p.set_defaults(func=run, altitude=5.0)
+    p.set_defaults(func=run, altitude=5.0, envelope_margin=1.0)
 
 
 def fly_emulated(
@@ -124,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"tandem demo: {exc}", file=sys.stderr)
         return 2
     flights = [STATIONARY] + ([MOVING] if args.moving else [])
+    if args.vehicle_param is None:
+        print(CAPABLE_NOTE)
     ok = True
     t0 = time.monotonic()
     for scenario, case_name in flights:

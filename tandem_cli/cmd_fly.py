@@ -85,11 +85,18 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
     p.add_argument(
-        "--no-keeper",
-        dest="keeper",
-        action="store_false",
-        help="track mode without formation keeping (open reference, no link feedback or "
-        "drag feed-forward)",
+        "--keeper",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="track mode: formation keeping (reference closed on the measured formation, link "
+        "feedback, drag feed-forward); auto = on unless the vehicles are the emulator",
+    )
+    p.add_argument(
+        "--gnss-correction",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="correct each vehicle's estimate by its raw GNSS fix (GPS_RAW_INT); auto = on "
+        "unless the vehicles are the emulator",
     )
     p.add_argument(
         "--envelope-margin",
@@ -179,7 +186,8 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
         "set_failsafe_hold": args.set_failsafe_hold,
-        "keeper": getattr(args, "keeper", True),
+        "keeper": getattr(args, "keeper", "auto"),
+        "gnss_correction": getattr(args, "gnss_correction", "auto"),
         "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)

@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vehicle-param", action="append", default=None, metavar="NAME=VALUE")
     p.add_argument("--no-figure", action="store_true")
     add_mission_arguments(p)
-    p.set_defaults(func=run, setpoint_mode="accel", end="hold", altitude=10.0)
+    p.set_defaults(func=run, setpoint_mode="accel", end="hold", altitude=10.0, envelope_margin=1.0)
 
 
 def pil(args: argparse.Namespace, out: Path) -> tuple[Any, dict[str, Any]]:

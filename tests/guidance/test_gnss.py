@@ -1,0 +1,93 @@
+"""guidance.gnss: a wandering local estimate corrected by unbiased, noisy GNSS fixes.
+
+The synthetic vehicle reproduces what PX4 SIH showed: its estimate wanders 0.4 m off the
+truth with a ~10 s period (and its velocity estimate with it, inconsistently), while the
+fixes scatter 0.2 m / 0.07 m/s white about the truth at 8 Hz."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from guidance.gnss import GnssCorrection, at_time, fix_velocity
+
+
+def _flight(seed: int = 1, t_end: float = 60.0):
+    rng = np.random.default_rng(seed)
+    dt_fix = 0.125
+    ts = np.arange(0.0, t_end, dt_fix)
+    # truth: accelerate north to 4 m/s, then a turn
+    v_true = np.column_stack([np.minimum(ts, 4.0), 1.5 * np.sin(0.2 * ts)])
+    p_true = np.cumsum(v_true * dt_fix, axis=0)
+    w = 2 * math.pi / 10.0
+    bias = 0.4 * np.column_stack([np.sin(w * ts), np.cos(0.7 * w * ts)])
+    v_bias = 0.6 * np.column_stack([np.cos(1.3 * w * ts), np.sin(w * ts + 1.0)])
+    est_p, est_v = p_true + bias, v_true + v_bias
+    fix_p = p_true + rng.normal(0.0, 0.2, p_true.shape)
+    fix_v = v_true + rng.normal(0.0, 0.07, v_true.shape)
+    return ts, p_true, v_true, est_p, est_v, fix_p, fix_v
+
+
+def test_correction_removes_the_estimates_wander() -> None:
+    ts, p_true, v_true, est_p, est_v, fix_p, fix_v = _flight()
+    c = GnssCorrection()
+    err_raw, err_cor, verr_raw, verr_cor = [], [], [], []
+    for k, t in enumerate(ts):
+        assert c.update(t, est_p[k], est_v[k], fix_p[k], fix_v[k])
+        if t > 5.0:
+            err_raw.append(np.hypot(*(est_p[k] - p_true[k])))
+            err_cor.append(np.hypot(*(c.position(est_p[k]) - p_true[k])))
+            verr_raw.append(np.hypot(*(est_v[k] - v_true[k])))
+            verr_cor.append(np.hypot(*(c.velocity(est_v[k]) - v_true[k])))
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    assert rms(err_raw) > 0.35
+    assert rms(err_cor) < 0.12 and rms(err_cor) < 0.3 * rms(err_raw)
+    assert rms(verr_cor) < 0.2 and rms(verr_cor) < 0.4 * rms(verr_raw)
+    assert c.fixes == len(ts) and c.outliers == 0
+
+
+def test_outliers_and_repeats_are_not_used() -> None:
+    c = GnssCorrection(gate_m=3.0)
+    z = np.zeros(2)
+    for k in range(20):
+        c.update(0.1 * k, z, z, z, z)
+    before = c.offset.copy()
+    assert not c.update(2.1, z, z, np.array([50.0, 0.0]), z)  # a jump of 50 m
+    assert c.outliers == 1
+    np.testing.assert_allclose(c.offset, before)
+    assert not c.update(2.1, z, z, z, z)  # the same time again
+    assert not c.update(1.0, z, z, z, z)  # an older fix
+    assert c.update(2.2, z, z, z, None)  # a fix without velocity is used for position
+    # non-finite input is an outlier, never a NaN offset
+    assert not c.update(2.3, np.array([math.nan, 0.0]), z, z, z)
+    assert np.all(np.isfinite(c.offset))
+
+
+def test_corrected_state_keeps_other_components() -> None:
+    c = GnssCorrection()
+    c.update(0.0, np.array([1.0, 2.0]), np.zeros(2), np.array([0.5, 2.0]), np.zeros(2))
+    p = c.position(np.array([1.0, 2.0, -10.0]))
+    assert p[2] == -10.0 and p[0] == pytest.approx(0.5)
+
+
+def test_at_time_interpolates_inside_only() -> None:
+    t = np.array([0.0, 1.0, 2.0])
+    v = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 2.0]])
+    np.testing.assert_allclose(at_time(t, v, 1.5), [2.0, 2.0])
+    assert at_time(t, v, 2.5) is None and at_time(t, v, -0.1) is None
+    assert at_time(np.array([]), np.zeros((0, 2)), 0.0) is None
+
+
+def test_fix_velocity() -> None:
+    np.testing.assert_allclose(fix_velocity(200, 9000), [0.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(fix_velocity(100, 18000), [-1.0, 0.0], atol=1e-12)
+    assert fix_velocity(65535, 0) is None and fix_velocity(100, 65535) is None
+
+
+def test_bad_parameters_name_the_field() -> None:
+    with pytest.raises(ValueError, match="sigma_p"):
+        GnssCorrection(sigma_p=0.0)
+    with pytest.raises(ValueError, match="propagate"):
+        GnssCorrection(propagate="imu")

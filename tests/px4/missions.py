@@ -1,0 +1,231 @@
+"""Fly a scenario case against two real PX4 SIH vehicles and judge it on SIH's ground truth.
+
+`place_case` puts the two vehicles where the case's UAVs start, on coordinates SIH can
+represent (float32 latitude steps are ~0.42 m: B's latitude is chosen so that |A-B| is L
+within a few centimetres). `fly_case` runs `tandem fly`'s mission in-process against them
+with the platform publisher as a subprocess, records the truth of both vehicles and the
+platform's published state, and `judge` computes, from ground truth only:
+
+- link_rms_m / link_worst_m: | |A-B| - L | from engagement to touchdown,
+- touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
+- link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the true LOS angle
+  while the range passes 1.5..0.5 m; maneuvering: U's velocity relative to the
+  platform's heading over the last second before delivery).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bridge.platform import DEFAULT_KEY, decode, open_session
+from guidance import geodesy
+from guidance.allocation import uav_positions
+from guidance.scenarios import load_scenario
+from sim_autopilot.geo import DEFAULT_ORIGIN
+from sim_autopilot.px4_sitl import Px4Sitl, float32, place_home
+from tandem_cli.procs import start_platform
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def place_case(case: Any) -> list[tuple[float, float]]:
+    """(north, east) offsets of A and B about DEFAULT_ORIGIN that SIH represents exactly,
+    |A-B| within ~2 cm of L."""
+    ini = case.initial
+    pa, pb = uav_positions(ini.p_u, ini.xi, case.link.L, case.link.sigma)
+    ha = place_home(DEFAULT_ORIGIN, float(pa[0]), float(pa[1]))
+    best: tuple[float, tuple[float, float]] | None = None
+    L = case.link.L
+    for dn in np.arange(-0.9, 0.91, 0.05):
+        hb0 = place_home(DEFAULT_ORIGIN, float(pb[0] + dn), float(pb[1]))
+        d_n = hb0.ned[0] - ha.ned[0]
+        if abs(d_n) >= L:
+            continue
+        for sign in (1.0, -1.0):
+            hb = place_home(
+                DEFAULT_ORIGIN, hb0.ned[0], ha.ned[1] + sign * math.sqrt(L * L - d_n * d_n)
+            )
+            err = abs(math.hypot(hb.ned[0] - ha.ned[0], hb.ned[1] - ha.ned[1]) - L)
+            score = 10.0 * err + math.hypot(hb.ned[0] - pb[0], hb.ned[1] - pb[1])
+            if best is None or score < best[0]:
+                best = (score, (hb.ned[0], hb.ned[1]))
+    assert best is not None
+    return [(ha.ned[0], ha.ned[1]), best[1]]
+
+
+_ = float32  # the placement relies on px4_sitl's float32 rounding
+
+
+class PlatformRecorder:
+    """Every platform state the publisher sends, in the truth frame, on local monotonic time."""
+
+    def __init__(self, port: int) -> None:
+        self.rows: list[tuple[float, float, float, float, float]] = []
+        self._lock = threading.Lock()
+        self._off = time.time() - time.monotonic()
+        self.session = open_session([f"tcp/127.0.0.1:{port}"], [])
+        self.sub = self.session.declare_subscriber(DEFAULT_KEY, self._cb)
+
+    def _cb(self, sample: Any) -> None:
+        try:
+            st = decode(sample.payload.to_bytes())
+        except Exception:
+            return
+        n, e = geodesy.project(
+            DEFAULT_ORIGIN.lat_deg, DEFAULT_ORIGIN.lon_deg, st.origin.lat_deg, st.origin.lon_deg
+        )
+        with self._lock:
+            self.rows.append(
+                (
+                    st.stamp_us * 1e-6 - self._off,
+                    n + float(st.pos_ned[0]),
+                    e + float(st.pos_ned[1]),
+                    float(st.vel_ned[0]),
+                    float(st.vel_ned[1]),
+                )
+            )
+
+    def close(self) -> None:
+        self.session.close()
+
+
+@dataclass
+class Flight:
+    outcome: Any
+    truth: list[tuple[int, Any]]
+    platform: np.ndarray
+    case: Any
+    wall_s: float
+
+
+@dataclass
+class Outcome:
+    """What `tandem fly` left in its output directory."""
+
+    state: str
+    reason: str
+    summary: dict[str, Any]
+    returncode: int
+
+
+def fly_case(
+    sitl: Px4Sitl,
+    scenario: str,
+    case_name: str,
+    out: Path,
+    extra: tuple[str, ...] = (),
+    during: Any = None,
+) -> Flight:
+    """`tandem fly` (a subprocess: the truth reader here keeps its own timing) against the
+    two started vehicles, the platform publisher beside it; `during(out)` runs meanwhile."""
+    case = load_scenario(scenario).case(case_name)
+    pa, pb = sitl.ports(0), sitl.ports(1)
+    zp, rp = free_tcp_port(), free_tcp_port()
+    argv = [
+        sys.executable, "-m", "tandem_cli.cli", "fly", "--scenario", scenario, "--case",
+        case_name, "--a", f"udpin:127.0.0.1:{pa.offboard_target}",
+        "--b", f"udpin:127.0.0.1:{pb.offboard_target}", "--mode", "track",
+        "--zenoh-listen", f"tcp/127.0.0.1:{zp}", "--out", str(out), "--no-rrd",
+        "--set-failsafe-hold", "--telemetry-timeout", "1.5", "--platform-timeout", "1.5",
+        *extra,
+    ]  # fmt: skip
+    rec = PlatformRecorder(rp)
+    t0 = time.monotonic()
+    helper = None
+    log = open(out.parent / f"{out.name}.log", "w")  # noqa: SIM115
+    try:
+        with sitl.truth.record() as truth:
+            proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
+            try:
+                helper = start_platform(
+                    zp, scenario, case_name, clock=False,
+                    extra=("--connect", f"tcp/127.0.0.1:{rp}"),
+                )  # fmt: skip
+                if during is not None:
+                    during(out)
+                proc.wait(timeout=400.0)
+            finally:
+                if proc.poll() is None:
+                    proc.terminate()
+                    proc.wait(10.0)
+            samples = list(truth)
+    finally:
+        if helper is not None:
+            helper.stop()
+        rec.close()
+        log.close()
+    summary = json.loads((out / "summary.json").read_text())
+    outcome = Outcome(summary["final_state"], summary["reason"], summary, proc.returncode)
+    return Flight(outcome, samples, np.asarray(rec.rows), case, time.monotonic() - t0)
+
+
+def _wrap_deg(x: float) -> float:
+    return (x + 180.0) % 360.0 - 180.0
+
+
+def judge(f: Flight) -> dict[str, float]:
+    """The flight's figures on ground truth (module docstring)."""
+    case, ev = f.case, f.outcome.summary["events"]
+
+    def t_of(text: str) -> float | None:
+        return next((e["t_s"] for e in ev if text in e["text"]), None)
+
+    t_eng, t_del, t_td = t_of("-> GUIDANCE"), t_of("-> TERMINAL"), t_of("-> LAND")
+    a = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for i, s in f.truth if i == 0])
+    b = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for i, s in f.truth if i == 1])
+    t = a[:, 0]
+    bi = np.column_stack([np.interp(t, b[:, 0], b[:, k]) for k in range(1, 5)])
+    A = a[:, 1:5]
+    sig, L = case.link.sigma, case.link.L
+    U = (1.0 - sig) * A + sig * bi
+    d = A[:, :2] - bi[:, :2]
+    length = np.hypot(d[:, 0], d[:, 1])
+    p = f.platform
+    P = np.column_stack([np.interp(t, p[:, 0], p[:, k]) for k in range(1, 5)])
+    out: dict[str, float] = {"wall_s": f.wall_s}
+    if t_eng is None:
+        return out
+    t_end = t_td if t_td is not None else ev[-1]["t_s"]
+    m = (t >= t_eng) & (t <= t_end)
+    err = length[m] - L
+    out["link_rms_m"] = float(np.sqrt(np.mean(err**2)))
+    out["link_worst_m"] = float(np.max(np.abs(err)))
+    out["link_worst_at_s"] = float(t[m][int(np.argmax(np.abs(err)))] - t_eng)
+    if t_del is not None:
+        out["t_deliver_s"] = t_del - t_eng
+        r = np.hypot(*(U[:, :2] - P[:, :2]).T)
+        if case.kind == "stationary":
+            mm = (r > 0.5) & (r < 1.5) & (t > t_eng) & (t <= t_del)
+            th = np.arctan2(P[mm, 1] - U[mm, 1], P[mm, 0] - U[mm, 0])
+            ang = math.atan2(float(np.mean(np.sin(th))), float(np.mean(np.cos(th))))
+            out["approach_angle_err_deg"] = _wrap_deg(math.degrees(ang - case.theta_d))
+        else:
+            mm = (t > t_del - 1.0) & (t <= t_del)
+            vp = np.mean(P[mm, 2:4], axis=0)
+            vu = np.mean(U[mm, 2:4], axis=0)
+            out["approach_angle_err_deg"] = _wrap_deg(
+                math.degrees(math.atan2(vu[1], vu[0]) - math.atan2(vp[1], vp[0]))
+            )
+    if t_td is not None:
+        k = int(np.argmin(np.abs(t - t_td)))
+        out["t_touchdown_s"] = t_td - t_eng
+        out["touchdown_range_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
+        out["touchdown_speed_mps"] = float(np.hypot(*(U[k, 2:4] - P[k, 2:4])))
+        xi = math.degrees(math.atan2(d[k, 1], d[k, 0]))
+        out["link_angle_err_deg"] = _wrap_deg(xi - math.degrees(case.link.xi_d))
+    return out

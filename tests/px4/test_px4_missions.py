@@ -1,0 +1,71 @@
+"""Missions flown by `tandem fly` against two real PX4 v1.16 SIH vehicles (stock
+parameters, not coupled), judged on SIH's ground truth (issue 11's targets):
+delivered softly (< 0.2 m/s), touchdown range < 0.1 m, approach- and link-angle error
+< 2 deg, no safety hold, the true link within 0.2 m of L RMS and 0.4 m at worst from
+engagement to touchdown. And the link-stretch trigger fires when one vehicle really
+drifts away (its speed limit cut to 0.3 m/s in flight)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+from missions import fly_case, judge, place_case
+
+from guidance.scenarios import load_scenario
+
+STATIONARY = "scenarios/px4-stationary.toml"
+MANEUVERING = "scenarios/px4-maneuvering.toml"
+
+
+def _check_delivered(f, fig: dict[str, float]) -> None:
+    s = f.outcome.summary
+    assert not s.get("safety"), f"safety hold: {s.get('safety')}"
+    assert f.outcome.state == "DONE", f.outcome.reason
+    assert fig["touchdown_speed_mps"] < 0.2, fig
+    assert fig["touchdown_range_m"] < 0.1, fig
+    assert abs(fig["approach_angle_err_deg"]) < 2.0, fig
+    assert abs(fig["link_angle_err_deg"]) < 2.0, fig
+    assert fig["link_rms_m"] < 0.2, fig
+    assert fig["link_worst_m"] < 0.4, fig
+
+
+@pytest.mark.parametrize(("scenario", "case"), [(STATIONARY, "thetaL-90"), (MANEUVERING, "M1")])
+def test_mission_delivers_on_px4(px4_factory, tmp_path: Path, scenario: str, case: str) -> None:
+    c = load_scenario(scenario).case(case)
+    sitl = px4_factory(place_case(c))
+    f = fly_case(sitl, scenario, case, tmp_path / "run")
+    fig = judge(f)
+    (tmp_path / "truth_figures.json").write_text(json.dumps(fig, indent=1))
+    print(case, json.dumps(fig))
+    _check_delivered(f, fig)
+
+
+def test_link_stretch_fires_when_a_vehicle_drifts_away(px4_factory, tmp_path: Path) -> None:
+    c = load_scenario(STATIONARY).case("thetaL-90")
+    sitl = px4_factory(place_case(c))
+    from pymavlink.dialects.v20 import common as mavlink
+
+    def cut_b(out: Path) -> None:
+        # once guidance runs, B may fly only 0.3 m/s (MPC_XY_VEL_MAX over its GCS link)
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            ev = out / "events.jsonl"
+            if ev.exists() and "-> GUIDANCE" in ev.read_text():
+                break
+            time.sleep(0.1)
+        time.sleep(2.0)
+        msg = mavlink.MAVLink_param_set_message(
+            sitl.ports(1).sysid, 1, b"MPC_XY_VEL_MAX", 0.3, mavlink.MAV_PARAM_TYPE_REAL32
+        )
+        for _ in range(3):
+            sitl.truth._send(1, msg)
+            time.sleep(0.1)
+
+    f = fly_case(sitl, STATIONARY, "thetaL-90", tmp_path / "run", during=cut_b)
+    assert f.outcome.reason.startswith("link stretched"), f.outcome.reason
+    # the stretch was real: SIH's truth has |A-B| off L by more than the keeper's error
+    fig = judge(f)
+    assert fig["link_worst_m"] > 0.4, fig
