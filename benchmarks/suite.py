@@ -18,6 +18,7 @@ Targets (issue 3): Monte Carlo >= 20x faster than (4); batch per run-step at 10,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -31,9 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks import singlestep
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.controller import Guidance, Plan, decide
 from guidance.sim import SERIES, simulate_batch
+from studies import cluster
 from studies import montecarlo as mc
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,6 +96,7 @@ def bench_single_step(calls: int) -> dict[str, Any]:
             fn()
             ns[i] = clock() - t0
         out[name] = _stats_us(ns)
+    out["vs_c"] = singlestep.bench(g, (p_a, v_a, p_b, v_b, ini.p_p, ini.v_p), args, decide, calls)
     return out
 
 
@@ -144,26 +148,48 @@ def bench_batch(sizes: tuple[int, ...]) -> dict[str, Any]:
 
 
 def bench_montecarlo(workers: tuple[int, ...]) -> dict[str, Any]:
-    """Wall time of both paper cases (500 runs each, paper law) per worker count."""
+    """Wall time of both paper cases (500 runs each, paper law): in-process (key "1") and on
+    a Dask LocalCluster of each worker count (key "dask-N"; cluster start not timed), or on
+    a process pool where dask is not installed ("pool-N"). Throughput in runs/s."""
     out: dict[str, Any] = {}
-    for w in workers:
-        row: dict[str, Any] = {}
+    for w in (1, *workers):
+        inproc = w == 1 and "1" not in out
+        key = "1" if inproc else (f"dask-{w}" if cluster.have_dask() else f"pool-{w}")
+        if key in out:
+            continue
+        row: dict[str, Any] = {"workers": w}
         total = 0.0
-        for name, path in SPECS.items():
-            spec = mc.load_montecarlo_spec(path)
-            t0 = time.perf_counter()
-            res = mc.run_montecarlo(spec, workers=w)
-            wall = time.perf_counter() - t0
-            s = mc.summarise(res, wall)
-            row[name] = {
-                "runs": spec.runs,
-                "wall_s": wall,
-                "succeeded": s["success"]["succeeded"],
-                "runs_per_s": spec.runs / wall,
-            }
-            total += wall
+        with contextlib.ExitStack() as stack:
+            sched = None
+            if not inproc and cluster.have_dask():
+                from distributed import LocalCluster
+
+                lc = stack.enter_context(
+                    LocalCluster(
+                        n_workers=w,
+                        threads_per_worker=1,
+                        host="127.0.0.1",
+                        dashboard_address=None,
+                        silence_logs=40,
+                    )
+                )
+                sched = lc.scheduler_address
+            for name, path in SPECS.items():
+                spec = mc.load_montecarlo_spec(path)
+                t0 = time.perf_counter()
+                res = mc.run_montecarlo(spec, workers=w, scheduler=sched)
+                wall = time.perf_counter() - t0
+                s = mc.summarise(res, wall)
+                row[name] = {
+                    "runs": spec.runs,
+                    "wall_s": wall,
+                    "succeeded": s["success"]["succeeded"],
+                    "runs_per_s": spec.runs / wall,
+                }
+                total += wall
         row["total_s"] = total
-        out[str(w)] = row
+        row["runs_per_s"] = sum(row[n]["runs"] for n in SPECS) / total
+        out[key] = row
     return out
 
 
@@ -216,20 +242,39 @@ def _table(r: dict[str, Any]) -> str:
     lines = []
     st = r["single_step"]
     for name, s in st.items():
+        if name == "vs_c":
+            continue
         lines.append(
             f"single-state {name:14s} mean {s['mean_us']:8.1f} us  p50 {s['p50_us']:8.1f}  "
             f"p99 {s['p99_us']:8.1f}  max {s['max_us']:9.1f}  ({s['calls']} calls)"
         )
+    vc = st["vs_c"]
+    c_us = vc["us"].get("C")
+    lines.append(f"single-state step, {vc['clock']} ({vc['rounds']} rounds):")
+    for name, us in vc["us"].items():
+        ratio = f"{us / c_us:7.1f}x C" if c_us else ""
+        lines.append(f"  {name:14s} {us:9.3f} us  {ratio}")
+    for name, note in vc["notes"].items():
+        lines.append(f"  {name:14s} {note}")
+    if c_us:
+        lines.append(f"  C results equal to the Python step: {vc['c_equal_results']}")
     for n, b in r["batch"].items():
+        ratio = (
+            f" ({b['sim_per_run_step_us'] / c_us:.1f}x / {b['decide_per_run_us'] / c_us:.1f}x C)"
+            if c_us
+            else ""
+        )
         lines.append(
             f"batch N = {int(n):6d}: simulator {b['sim_per_run_step_us']:7.3f} us/run-step"
-            f", decide {b['decide_per_run_us']:7.3f} us/run"
+            f", decide {b['decide_per_run_us']:7.3f} us/run{ratio}"
         )
     for w, row in r["montecarlo"].items():
         c1, c2 = row["case1"], row["case2"]
+        where = "in-process" if w == "1" else w.replace("-", ", ") + " workers"
         lines.append(
-            f"Monte Carlo, {w} worker(s): case1 {c1['wall_s']:6.1f} s ({c1['succeeded']}/500), "
-            f"case2 {c2['wall_s']:6.1f} s ({c2['succeeded']}/500), total {row['total_s']:6.1f} s"
+            f"Monte Carlo {where:18s}: case1 {c1['wall_s']:6.1f} s ({c1['succeeded']}/500), "
+            f"case2 {c2['wall_s']:6.1f} s ({c2['succeeded']}/500), total {row['total_s']:6.1f} s,"
+            f" {row['runs_per_s']:6.1f} runs/s"
         )
     sq = r["sequential"]
     est = f" (estimated from {sq['runs_timed']} runs)" if sq["estimated"] else ""
@@ -252,6 +297,11 @@ def _table(r: dict[str, Any]) -> str:
         f"(2 workers), {t['mc_speedup_1_worker']:.1f}x (1 worker) -> "
         f"{'met' if t['mc_speedup_met'] else 'NOT met'}"
     )
+    if "dask_scaling_2" in t:
+        lines.append(
+            f"target Dask 2 workers >= 0.8 x 2 x 1 worker: {t['dask_scaling_2']:.2f}x the "
+            f"1-worker throughput -> {'met' if t['dask_scaling_met'] else 'NOT met'}"
+        )
     lines.append(
         f"target batch run-step at 10k <= step/20: ratio {t['step_over_batch_10k']:.1f} "
         f"(Guidance.step / simulator run-step), {t['decide_over_batch_10k']:.1f} "
@@ -290,15 +340,19 @@ def main(argv: list[str] | None = None) -> int:
     r["single_step"] = bench_single_step(calls)
     print("batch cost per run-step ...", flush=True)
     r["batch"] = bench_batch(BATCH_SIZES)
-    print("Monte Carlo, both cases, 1 and 2 workers ...", flush=True)
-    r["montecarlo"] = bench_montecarlo((1, 2))
+    n_cpu = os.cpu_count() or 1
+    counts = tuple(sorted({1, 2, n_cpu}))
+    print(f"Monte Carlo, both cases, in-process and on {counts} workers ...", flush=True)
+    r["montecarlo"] = bench_montecarlo(counts)
     print("the same 1,000 runs one after another ...", flush=True)
     r["sequential"] = bench_sequential(20 if args.quick else 1)
     if study_runs > 0:
         print(f"{study_runs}-run study ...", flush=True)
         r["study"] = bench_study(study_runs, 2)
     seq = r["sequential"]["wall_s"]
-    mc1, mc2 = r["montecarlo"]["1"]["total_s"], r["montecarlo"]["2"]["total_s"]
+    mcs = r["montecarlo"]
+    pre = "dask" if "dask-2" in mcs else "pool"
+    mc1, mc2 = mcs["1"]["total_s"], mcs[f"{pre}-2"]["total_s"]
     big = r["batch"][str(BATCH_SIZES[-1])]
     r["targets"] = {
         "mc_speedup_1_worker": seq / mc1,
@@ -311,6 +365,10 @@ def main(argv: list[str] | None = None) -> int:
         "batch_ratio_met": r["single_step"]["Guidance.step"]["mean_us"] / big["sim_per_run_step_us"]
         >= 20.0,
     }
+    if pre == "dask":
+        scale = mcs["dask-2"]["runs_per_s"] / mcs["dask-1"]["runs_per_s"]
+        r["targets"]["dask_scaling_2"] = scale
+        r["targets"]["dask_scaling_met"] = scale >= 1.6
     r["wall_s"] = time.perf_counter() - t_all
     print()
     print(_table(r))

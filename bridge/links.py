@@ -22,11 +22,22 @@ that is not a place, a non-finite parameter value) is dropped and counted per ty
 reason (`implausible`, in the summary's `rx_implausible`), never used: the telemetry goes
 stale (or a parameter unanswered) and the safety layer holds. `receive(data)` takes one
 datagram through the same path as `poll` (the fuzzer's entry point).
+
+One connection for both vehicles (`SharedLink`: a telemetry radio, or a MAVLink router's
+UDP endpoint): the shared connection is read once and every frame is routed by its source
+system to the `AutopilotLink` of that system (`SharedLink.vehicle(name, sysid)`); frames
+of other systems are counted, never used. Everything sent is addressed to the vehicle's
+own system id (commands, parameter requests, setpoints); our heartbeat is a broadcast.
+Each vehicle keeps its own signing (its own key and link id, installed on the shared
+encoder for each send) and checks its own frames. `discover` lists the autopilots heard
+and refuses a link where A's or B's id is missing or claimed by more than one autopilot.
+Bytes per message type, both directions, are counted in `traffic` (plain links too).
 """
 
 from __future__ import annotations
 
 import enum
+import errno
 import math
 import os
 import select
@@ -85,6 +96,7 @@ LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
 # telemetry beyond mavwire.plausibility's bounds is dropped and counted
 PARAM_MAX = 2.0**31  # |value| of any PX4 parameter (INT32 range)
 MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
+CLOCK_LEAK = 1e-3  # s/s: how fast a clock-offset estimate may drift up (1000 ppm)
 
 
 class Result(enum.Enum):
@@ -175,11 +187,28 @@ class AutopilotLink:
         source_system: int = 245,
         source_component: int = 191,
         on_message: Callable[[str, Any], None] | None = None,
+        shared: SharedLink | None = None,
+        sysid: int | None = None,
     ) -> None:
         self.url, self.name = url, name
-        self.conn = mavutil.mavlink_connection(
-            url, source_system=source_system, source_component=source_component, dialect="common"
-        )
+        self.shared = shared
+        self.expect_sysid = sysid  # None: the first autopilot heard (one vehicle per URL)
+        if shared is None:
+            self.conn = mavutil.mavlink_connection(
+                url,
+                source_system=source_system,
+                source_component=source_component,
+                dialect="common",
+            )
+            self.traffic = Traffic()
+            self.traffic.watch_sends(self.conn.mav)
+        else:
+            self.conn, self.traffic = shared.conn, shared.traffic
+        # pymavlink's signing state for what this vehicle is sent (swapped in on a shared
+        # encoder: each vehicle its own key and link id)
+        self._mav_signing: Any = self.conn.mav.signing
+        if shared is not None:
+            self._mav_signing = type(self.conn.mav.signing)()
         self.on_message = on_message
         self.sysid: int | None = None
         self.heartbeat: Heartbeat | None = None
@@ -207,6 +236,10 @@ class AutopilotLink:
         self.sig_invalid = 0  # frames whose signature did not verify
         self.stale_count = 0  # LOCAL_POSITION_NED older than the one we hold (dropped)
         self.implausible: Counter[str] = Counter()  # "TYPE: why" -> frames dropped
+        # vehicle boot clock -> our monotonic clock: min over samples of (arrival - stamp),
+        # the least-delayed sample's (queueing only adds); leaks up for clock drift
+        self.clock_offset_s: float | None = None
+        self._clock_seen = (0.0, -1)
 
     # ------------------------------------------------------------------ signing
 
@@ -214,7 +247,7 @@ class AutopilotLink:
         """Sign everything sent from now on; with `require` drop telemetry frames that are
         not validly signed (PX4's unsigned-ok radio messages excepted)."""
         self.signing = LinkSigning(key, SigningPolicy(require=require))
-        self.signing.sign_outgoing(self.conn.mav, link_id)
+        self.signing.sign_outgoing(_SigningHolder(self._mav_signing), link_id)
 
     def signing_counts(self) -> dict[str, int] | None:
         return None if self.signing is None else self.signing.counters.as_dict()
@@ -236,10 +269,13 @@ class AutopilotLink:
         return None
 
     def _tx(self) -> Any:
-        """The pymavlink object to send with (its signing clock brought up to date)."""
+        """The pymavlink object to send with (this vehicle's signing installed, its clock
+        brought up to date)."""
+        mav = self.conn.mav
+        mav.signing = self._mav_signing
         if self.signing is not None:
-            self.signing.before_send(self.conn.mav)
-        return self.conn.mav
+            self.signing.before_send(mav)
+        return mav
 
     # ------------------------------------------------------------------ receive
 
@@ -247,7 +283,10 @@ class AutopilotLink:
         return self.conn.port.fileno()
 
     def poll(self) -> int:
-        """Drain every pending message; returns how many were taken in."""
+        """Drain every pending message; returns how many were taken in (on a shared link:
+        every vehicle's, each routed to its own link)."""
+        if self.shared is not None:
+            return self.shared.poll()
         n = 0
         while True:
             try:
@@ -258,18 +297,36 @@ class AutopilotLink:
             if msg is None:
                 break
             n += 1
-            if msg.get_type().startswith("UNKNOWN_"):
-                self._forget(msg.get_type())
-            if self.signing is not None and not self._signed_ok(msg):
-                continue
-            self._take(msg)
+            self.traffic.received(msg)
+            self._receive(msg)
         return n
+
+    def _receive(self, msg: Any) -> None:
+        """One parsed message: forget unknown ids, check its signature, take it in."""
+        if msg.get_type().startswith("UNKNOWN_"):
+            self._forget(msg.get_type())
+        if self.signing is not None and not self._signed_ok(msg):
+            return
+        self._take(msg)
+
+    def discover(self, timeout: float, tick: Callable[[], None] | None = None) -> Discovery | None:
+        """On a shared link: which autopilots it carries (`SharedLink.discover`, done once
+        for all its vehicles); None for a link of its own."""
+        if self.shared is None:
+            return None
+        return self.shared.discover(timeout, tick)
+
+    def link_stats(self) -> dict[str, Any]:
+        """Traffic of this link (shared: of the whole connection) for the summary."""
+        out: dict[str, Any] = {"url": self.url, "traffic": self.traffic.as_dict()}
+        if self.shared is not None:
+            out.update(self.shared.stats())
+        return out
 
     def _forget(self, mtype: str) -> None:
         """pymavlink keeps the last message of every type per system: an unknown id (24 bits
         of them) would grow it without bound (found by the bridge fuzzer, seed 1)."""
-        for st in self.conn.sysid_state.values():
-            st.messages.pop(mtype, None)
+        _forget(self.conn, mtype)
 
     def receive(self, data: bytes) -> int:
         """One datagram through `poll`'s path (pymavlink's `recv_msg`, signing, `_take`)
@@ -277,11 +334,15 @@ class AutopilotLink:
         mav = self.conn.mav
         mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1
         pending = [bytes(data)]
+        before = self.conn.__dict__.get("recv")
         self.conn.recv = lambda n=None: pending.pop() if pending else b""
         try:
             return self.poll()
         finally:
-            del self.conn.recv  # back to the class's socket read
+            if before is None:
+                del self.conn.recv  # back to the class's socket read
+            else:
+                self.conn.recv = before
 
     def _signed_ok(self, msg: Any) -> bool:
         """The signing verdict on one received message (BAD_DATA is not judged)."""
@@ -307,13 +368,16 @@ class AutopilotLink:
         src = msg.get_srcSystem()
         if msg.get_srcComponent() != 1 or (self.sysid is not None and src != self.sysid):
             return
+        if self.expect_sysid is not None and src != self.expect_sysid:
+            return
         now = time.monotonic()
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS:
                 return
             if self.sysid is None:
                 self.sysid = src
-                self.conn.target_system, self.conn.target_component = src, 1
+                if self.shared is None:
+                    self.conn.target_system, self.conn.target_component = src, 1
             self.heartbeat = Heartbeat(
                 mode=_decode_mode(msg.base_mode, msg.custom_mode),
                 armed=bool(msg.base_mode & SAFETY_ARMED),
@@ -332,6 +396,7 @@ class AutopilotLink:
             if self.kin is not None and int(msg.time_boot_ms) < self.kin.t_boot_ms:
                 self.stale_count += 1  # reordered or duplicated: never go back in time
                 return
+            self._track_clock(int(msg.time_boot_ms), now)
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             self.kin = Kinematics(
                 t_boot_ms=int(msg.time_boot_ms),
@@ -389,6 +454,24 @@ class AutopilotLink:
             del self.statustext[:-MAX_KEPT]
         if self.on_message is not None:
             self.on_message(self.name, msg)
+
+    def _track_clock(self, t_boot_ms: int, now: float) -> None:
+        off = now - t_boot_ms * 1e-3
+        t_prev, boot_prev = self._clock_seen
+        if self.clock_offset_s is None or t_boot_ms < boot_prev:
+            self.clock_offset_s = off
+        else:
+            leak = CLOCK_LEAK * max(0.0, now - t_prev)
+            self.clock_offset_s = min(self.clock_offset_s + leak, off)
+        self._clock_seen = (now, t_boot_ms)
+
+    def sample_time_s(self) -> float | None:
+        """When the held LOCAL_POSITION_NED was taken, on our monotonic clock (its stamp
+        through the vehicle's clock offset): unlike its arrival time, not delayed by a
+        queue. None without a sample."""
+        if self.kin is None or self.clock_offset_s is None:
+            return None
+        return self.kin.t_boot_ms * 1e-3 + self.clock_offset_s
 
     def telemetry_age_s(self, now_ms: int) -> float:
         """Age of the latest LOCAL_POSITION_NED on the vehicle clock (inf if none)."""
@@ -604,6 +687,436 @@ class AutopilotLink:
             if left <= 0.0:
                 return False
             wait_readable([self], min(left, 0.01))
+
+
+class _SigningHolder:
+    """What `LinkSigning.sign_outgoing` configures: an object with a `signing` state."""
+
+    def __init__(self, signing: Any) -> None:
+        self.signing = signing
+
+
+class Traffic:
+    """Bytes and frames per message type, received and sent (whole MAVLink frames, signature
+    included), since `reset`: what a link costs a radio."""
+
+    def __init__(self) -> None:
+        self.rx_bytes: Counter[str] = Counter()
+        self.rx_frames: Counter[str] = Counter()
+        self.tx_bytes: Counter[str] = Counter()
+        self.tx_frames: Counter[str] = Counter()
+        self.t0 = time.monotonic()
+
+    def reset(self) -> None:
+        for c in (self.rx_bytes, self.rx_frames, self.tx_bytes, self.tx_frames):
+            c.clear()
+        self.t0 = time.monotonic()
+
+    def watch_sends(self, mav: Any) -> None:
+        """Count every frame `mav` (a pymavlink MAVLink object) sends."""
+        mav.send_callback, mav.send_callback_args, mav.send_callback_kwargs = self._sent, (), {}
+
+    def _sent(self, msg: Any) -> None:
+        t = msg.get_type()
+        self.tx_bytes[t] += len(msg.get_msgbuf())
+        self.tx_frames[t] += 1
+
+    def received(self, msg: Any) -> None:
+        t = msg.get_type()
+        with contextlib.suppress(Exception):
+            self.rx_bytes[t] += len(msg.get_msgbuf())
+        self.rx_frames[t] += 1
+
+    def snapshot(self) -> TrafficSnapshot:
+        """The counts so far, to measure a phase (`TrafficSnapshot.rates_to`)."""
+        return TrafficSnapshot(
+            time.monotonic(),
+            Counter(self.rx_bytes),
+            Counter(self.rx_frames),
+            Counter(self.tx_bytes),
+            Counter(self.tx_frames),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """Per type and in total: bytes/s and frames/s received and sent since `reset`."""
+        zero = TrafficSnapshot(self.t0, Counter(), Counter(), Counter(), Counter())
+        return zero.rates_to(self.snapshot())
+
+
+@dataclass(frozen=True)
+class TrafficSnapshot:
+    t: float
+    rx_bytes: Counter[str]
+    rx_frames: Counter[str]
+    tx_bytes: Counter[str]
+    tx_frames: Counter[str]
+
+    def rates_to(self, later: TrafficSnapshot) -> dict[str, Any]:
+        """Bytes/s and frames/s per type, received and sent, from this snapshot to `later`."""
+        dt = max(1e-9, later.t - self.t)
+
+        def rates(b: Counter[str], f: Counter[str]) -> dict[str, Any]:
+            per = {
+                k: {"bytes_per_s": b[k] / dt, "frames_per_s": f[k] / dt}
+                for k in sorted(b, key=lambda k: -b[k])
+            }
+            return {"bytes_per_s": sum(b.values()) / dt, "by_type": per}
+
+        rx = rates(later.rx_bytes - self.rx_bytes, later.rx_frames - self.rx_frames)
+        tx = rates(later.tx_bytes - self.tx_bytes, later.tx_frames - self.tx_frames)
+        return {
+            "seconds": dt,
+            "received": rx,
+            "sent": tx,
+            "total_bytes_per_s": rx["bytes_per_s"] + tx["bytes_per_s"],
+        }
+
+
+# MAV_TYPEs that are no vehicle: a ground station, an onboard computer, a router, ...
+NOT_VEHICLES = frozenset(
+    {
+        mavlink.MAV_TYPE_GCS,
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink.MAV_TYPE_GIMBAL,
+        mavlink.MAV_TYPE_ADSB,
+        mavlink.MAV_TYPE_CAMERA,
+        mavlink.MAV_TYPE_CHARGING_STATION,
+        mavlink.MAV_TYPE_FLARM,
+        mavlink.MAV_TYPE_SERVO,
+        mavlink.MAV_TYPE_ODID,
+        mavlink.MAV_TYPE_GENERIC,
+    }
+)
+CLOCK_JUMP_MS = 1000  # a boot clock this far behind its newest stamp: another autopilot
+CLOCK_JUMPS_MAX = 2  # more such jumps in discovery than a single reboot explains
+
+
+@dataclass
+class Heard:
+    """One (system, component) heard on a shared link during discovery."""
+
+    sysid: int
+    compid: int
+    autopilot: int | None = None  # MAV_AUTOPILOT of its heartbeat (None: no heartbeat)
+    mav_type: int | None = None
+    frames: int = 0
+    addrs: set[tuple[str, int]] = field(default_factory=set)
+    newest_boot_ms: int = -1
+    clock_jumps: int = 0  # boot-clock stamps far behind the newest: two clocks interleave
+
+    @property
+    def is_autopilot(self) -> bool:
+        return (
+            self.autopilot is not None
+            and self.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            and self.mav_type not in NOT_VEHICLES
+        )
+
+    def describe(self) -> str:
+        ap = _enum_name("MAV_AUTOPILOT", self.autopilot)
+        kind = _enum_name("MAV_TYPE", self.mav_type)
+        where = ", ".join(f"{a}:{p}" for a, p in sorted(self.addrs))
+        return (
+            f"system {self.sysid} component {self.compid} ({ap}, {kind}, {self.frames} frames"
+            + (f", from {where}" if where else "")
+            + ")"
+        )
+
+
+@dataclass(frozen=True)
+class Discovery:
+    """What discovery found on a shared link: the listing, and the refusal (None: fine)."""
+
+    url: str
+    heard: tuple[Heard, ...]
+    problem: str | None
+
+    @property
+    def listing(self) -> str:
+        aps = [h.describe() for h in self.heard if h.is_autopilot]
+        others = [h.describe() for h in self.heard if not h.is_autopilot]
+        text = f"one link {self.url}: autopilots heard: " + ("; ".join(aps) or "none")
+        if others:
+            text += "; other systems: " + "; ".join(others)
+        return text
+
+
+class SharedLink:
+    """One MAVLink connection carrying several vehicles, told apart by system id.
+
+    `vehicle(name, sysid)` gives that system's `AutopilotLink`; `poll` reads the connection
+    once and routes each frame by its source system (other systems: counted in `unrouted`).
+    `discover` listens for `discovery_s` (at least two heartbeat periods) and refuses the
+    link, naming what it heard, when a vehicle's id is not heard from an autopilot on
+    component 1, or when more than one autopilot claims it: another autopilot component
+    of that system, heartbeats of that system from two addresses, or two boot clocks
+    interleaving in its telemetry (two autopilots behind one router)."""
+
+    def __init__(
+        self,
+        url: str,
+        source_system: int = 245,
+        source_component: int = 191,
+        discovery_s: float = 2.2,
+    ) -> None:
+        self.url = url
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=source_system, source_component=source_component, dialect="common"
+        )
+        self.traffic = Traffic()
+        self.traffic.watch_sends(self.conn.mav)
+        self.discovery_s = discovery_s
+        self.vehicles: dict[int, AutopilotLink] = {}
+        self.heard: dict[tuple[int, int], Heard] = {}
+        self.unrouted: Counter[int] = Counter()  # frames of systems that are no vehicle of ours
+        self.bad_count = 0
+        self._addr: tuple[str, int] | None = None
+        self._discovery: Discovery | None = None
+        if isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server:
+            self.conn.recv = self._recv_udp  # the same read, remembering the sender
+
+    def vehicle(self, name: str, sysid: int) -> AutopilotLink:
+        """The link of system `sysid` on this connection (ValueError: bad or taken id)."""
+        if not (isinstance(sysid, int) and 1 <= sysid <= 255):
+            raise ValueError(f"sysid: must be an integer in [1, 255] (got {sysid!r})")
+        if sysid in self.vehicles:
+            raise ValueError(
+                f"sysid: system {sysid} is already vehicle {self.vehicles[sysid].name} "
+                f"on {self.url} (each vehicle needs its own id)"
+            )
+        link = AutopilotLink(f"{self.url} system {sysid}", name, shared=self, sysid=sysid)
+        self.vehicles[sysid] = link
+        return link
+
+    def _recv_udp(self, n: int | None = None) -> bytes:
+        conn = self.conn
+        try:
+            data, addr = conn.port.recvfrom(65535)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b""
+            raise
+        conn.clients.add(addr)
+        conn.clients_last_alive[addr] = time.time()
+        self._addr = addr
+        return data
+
+    def poll(self) -> int:
+        """Drain the connection; route every frame to its vehicle by source system."""
+        n = 0
+        while True:
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, struct.error, ValueError, IndexError):
+                self.bad_count += 1
+                continue
+            if msg is None:
+                break
+            n += 1
+            self.traffic.received(msg)
+            if msg.get_type() == "BAD_DATA":
+                self.bad_count += 1
+                continue
+            self._note(msg)
+            link = self.vehicles.get(msg.get_srcSystem())
+            if link is None:
+                self.unrouted[msg.get_srcSystem()] += 1
+                if msg.get_type().startswith("UNKNOWN_"):
+                    _forget(self.conn, msg.get_type())
+                continue
+            link._receive(msg)
+        return n
+
+    def _note(self, msg: Any) -> None:
+        """Who is on the link: heartbeats, frames, sender addresses, boot clocks."""
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
+        h = self.heard.get(key)
+        if h is None:
+            if len(self.heard) >= 64:  # a flood of made-up systems stays bounded
+                return
+            h = self.heard[key] = Heard(*key)
+        h.frames += 1
+        if msg.get_type() == "HEARTBEAT":
+            h.autopilot, h.mav_type = int(msg.autopilot), int(msg.type)
+            if self._addr is not None and len(h.addrs) < 8:
+                h.addrs.add(self._addr)
+        boot = getattr(msg, "time_boot_ms", None)
+        if isinstance(boot, int):
+            if h.newest_boot_ms - boot > CLOCK_JUMP_MS:
+                h.clock_jumps += 1
+            h.newest_boot_ms = max(h.newest_boot_ms, boot)
+
+    def discover(self, timeout: float, tick: Callable[[], None] | None = None) -> Discovery:
+        """Listen at least `discovery_s` (and until every vehicle's id is heard, or
+        `timeout`); the same answer for every later call."""
+        if self._discovery is not None:
+            return self._discovery
+        t0 = time.monotonic()
+        while True:
+            self.poll()
+            waited = time.monotonic() - t0
+            have = all(self._autopilots(s) for s in self.vehicles)
+            if (have and waited >= self.discovery_s) or waited >= max(timeout, self.discovery_s):
+                break
+            if tick is not None:
+                tick()
+            _select([self.conn.port.fileno()], 0.02)
+        heard = tuple(sorted(self.heard.values(), key=lambda h: (h.sysid, h.compid)))
+        self._discovery = Discovery(self.url, heard, self._problem(waited))
+        return self._discovery
+
+    def _autopilots(self, sysid: int) -> list[Heard]:
+        return [h for h in self.heard.values() if h.sysid == sysid and h.is_autopilot]
+
+    def _problem(self, waited: float) -> str | None:
+        names = {s: link.name for s, link in self.vehicles.items()}
+        ids = ", ".join(f"{n} = {s}" for s, n in names.items())
+        for sysid, name in names.items():
+            aps = self._autopilots(sysid)
+            heard = "; ".join(h.describe() for h in self.heard.values() if h.is_autopilot)
+            if not aps or all(h.compid != 1 for h in aps):
+                return (
+                    f"one link {self.url}: no autopilot with system id {sysid} (vehicle {name}) "
+                    f"on component 1 within {waited:.1f} s; autopilots heard: {heard or 'none'}"
+                    f" (asked for {ids})"
+                )
+            why = []
+            if len(aps) > 1:
+                why.append(f"{len(aps)} autopilot components")
+            addrs = set().union(*(h.addrs for h in aps))
+            if len(addrs) > 1:
+                why.append(f"heartbeats from {len(addrs)} addresses")
+            jumps = sum(h.clock_jumps for h in aps)
+            if jumps > CLOCK_JUMPS_MAX:
+                why.append(f"its boot clock jumped back {jumps} times (two clocks interleave)")
+            if why:
+                return (
+                    f"one link {self.url}: system id {sysid} (vehicle {name}) is claimed by more "
+                    f"than one autopilot ({', '.join(why)}): "
+                    + "; ".join(h.describe() for h in aps)
+                    + "; give every vehicle its own MAV_SYS_ID"
+                )
+        return None
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "one_link": True,
+            "vehicles": {link.name: s for s, link in self.vehicles.items()},
+            "heard": [h.describe() for h in self.heard.values()],
+            "unrouted_frames": {str(k): v for k, v in self.unrouted.items()},
+            "bad_frames": self.bad_count,
+        }
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+
+def discover(
+    links: tuple[AutopilotLink, ...] | list[AutopilotLink],
+    timeout: float,
+    tick: Callable[[], None] | None = None,
+) -> list[Discovery]:
+    """Discovery of every shared connection among `links`, once each (none: [])."""
+    out: list[Discovery] = []
+    for link in links:
+        d = link.discover(timeout, tick)
+        if d is not None and d not in out:
+            out.append(d)
+    return out
+
+
+def _enum_name(enum: str, value: int | None) -> str:
+    if value is None:
+        return "no heartbeat"
+    entry = mavlink.enums.get(enum, {}).get(value)
+    if entry is None:
+        return f"{enum} {value}"
+    return entry.name.removeprefix(enum + "_")
+
+
+def _forget(conn: Any, mtype: str) -> None:
+    for st in conn.sysid_state.values():
+        st.messages.pop(mtype, None)
+
+
+def _select(fds: list[int], timeout: float) -> None:
+    try:
+        select.select(fds, [], [], max(0.0, timeout))
+    except (OSError, ValueError):
+        time.sleep(max(0.0, timeout))
+
+
+# Streams the mission uses: LOCAL_POSITION_NED at the guidance rate, EXTENDED_SYS_STATE
+# (landed state), HEARTBEAT (mode, armed; always on). "minimal" turns off the rest of what
+# PX4 (and the emulator) stream by default on an offboard link: on a telemetry radio every
+# byte of them is a byte less for setpoints.
+STREAMS = ("all", "minimal")
+UNUSED_STREAMS = (
+    mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    mavlink.MAVLINK_MSG_ID_ALTITUDE,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
+    mavlink.MAVLINK_MSG_ID_ODOMETRY,
+    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+    mavlink.MAVLINK_MSG_ID_UTM_GLOBAL_POSITION,
+    mavlink.MAVLINK_MSG_ID_VIBRATION,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC,
+    mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR,
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+    mavlink.MAVLINK_MSG_ID_OPEN_DRONE_ID_LOCATION,
+    mavlink.MAVLINK_MSG_ID_OPEN_DRONE_ID_SYSTEM,
+    8,  # LINK_NODE_STATUS (development dialect; PX4 v1.16 streams it)
+    380,  # TIME_ESTIMATE_TO_TARGET
+    411,  # CURRENT_EVENT_SEQUENCE
+    436,  # CURRENT_MODE
+)
+
+
+def configure_streams(
+    link: AutopilotLink,
+    rate_hz: float,
+    streams: str,
+    lockstep: bool,
+    tick: Callable[[], None] | None = None,
+) -> dict[str, str]:
+    """Ask for the mission's telemetry: LOCAL_POSITION_NED at `rate_hz` (not in lockstep:
+    there it comes every step) and EXTENDED_SYS_STATE at 5 Hz; with `streams="minimal"`
+    also turn every other default stream off. Returns {message: outcome} (refusals of
+    streams a vehicle does not have are normal)."""
+    if streams not in STREAMS:
+        raise ValueError(f"streams: must be one of {STREAMS} (got {streams!r})")
+    out: dict[str, str] = {}
+    plan: list[tuple[int, float]] = []
+    if not lockstep:
+        plan.append((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate_hz))
+        plan.append((mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0))
+    if streams == "minimal":
+        plan += [(mid, 0.0) for mid in UNUSED_STREAMS]
+    for mid, hz in plan:
+        if hz > 0.0:
+            res = link.set_message_interval(mid, hz, tick=tick)
+        else:  # interval -1: off
+            res = link.command(
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(mid), -1.0), timeout=1.0, tick=tick
+            )
+        known = mavlink.mavlink_map.get(mid)
+        out[known.msgname if known is not None else f"id {mid}"] = res.value
+    return out
 
 
 def wait_readable(links: list[AutopilotLink], timeout: float) -> bool:
