@@ -59,8 +59,10 @@ MISSIONS = (
 )
 FAST_CELLS = ((0.0, 0.0, False), (0.10, 50.0, True))
 LOCKSTEP_TIMEOUT_S = 0.05
+# the demo's capable vehicles (tandem_cli/cmd_demo.py): 25 m/s^2 + 0.2 x 25 m/s of drag
+# needs the 75 deg tilt's 36.6 m/s^2, planned whole (envelope_margin 1)
 VEHICLE_PARAMS = {
-    "MPC_TILTMAX_AIR": 70.0,
+    "MPC_TILTMAX_AIR": 75.0,
     "MPC_XY_VEL_MAX": 25.0,
     "MPC_ACC_HOR_MAX": 25.0,
     "SIM_KDV": 0.2,
@@ -173,7 +175,7 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     _pub = PlatformPublisher(pub_s, Profile.from_case(case), "tandem/platform/state", 50.0,
                              "tandem/clock")  # fmt: skip
     feed = PlatformFeed(bridge_s)
-    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0)
+    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0, envelope_margin=1.0)
     t0 = time.monotonic()
     try:
         for r in relays:
