@@ -30,6 +30,9 @@ Command line (prints a table of both comparisons)::
         [--param NAME=VALUE ...] [--json FILE]
 
 DIR is a PX4 SITL directory (see `sim_autopilot.px4_sitl.locate_install`).
+
+Over 500 lines because flying the sequences on PX4, replaying them through the emulator's
+model and comparing the two are one experiment read together.
 """
 
 from __future__ import annotations
