@@ -361,6 +361,7 @@ def run_speed(work: Path, speed_json: Path | None) -> dict[str, Any]:
         out = work / "bench.json"
         _python(["-m", "benchmarks", "--quick", "--out", str(out)])
         bench = _load(out)
+    bench["load_average_1min"] = os.getloadavg()[0]  # other jobs on the machine slow it down
     text = _python(["-m", "sim_autopilot.bench", "--seconds", "3", "--steps", "3000"])
     for line in text.splitlines():
         if line.startswith("lockstep "):
@@ -393,10 +394,17 @@ def speed_block(b: dict[str, Any]) -> str:
         st = b["study"]
         rows.append([f"a {st.get('runs', 0):,}-run study", _study_text(st)])
     m = b["machine"]
+    load = b.get("load_average_1min")
+    shared = (
+        f" The machine was shared while it ran (load average {load:.1f} on {m['cpus']} cores): "
+        "rerun on an idle machine for representative times."
+        if load is not None and load > m["cpus"]
+        else ""
+    )
     return "\n".join(
         [
             ("`python -m benchmarks --quick`" if b.get("quick") else "`make bench`")
-            + f" on {m['cpus']} cores, Python {m['python']}, numpy {m['numpy']}:",
+            + f" on {m['cpus']} cores, Python {m['python']}, numpy {m['numpy']}.{shared}",
             "",
             markdown(["what", "measured"], rows),
         ]

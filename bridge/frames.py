@@ -1,6 +1,6 @@
 """Frames: each vehicle's local NED -> one common NED frame -> the paper's X-Y plane.
 
-Written once, used everywhere (SPEC section 1):
+Written once, used everywhere (docs/conventions.md):
 
 - The paper frame is the horizontal plane of the common NED frame with **X = North,
   Y = East**; the paper's counter-clockwise angles are NED yaw angles. Altitude is kept

@@ -1,5 +1,5 @@
 """One autopilot connection over MAVLink (pymavlink): heartbeat, arm, mode, setpoints,
-telemetry, parameters. PX4 semantics (WIRE.md).
+telemetry, parameters. PX4 semantics (docs/px4-mavlink.md).
 
 The shape follows MAVSDK's plugins: verbs as methods (`arm`, `set_mode`, `takeoff`,
 `land`, `send_setpoint`, `get_param`), expected outcomes as `Result` values, never
@@ -8,7 +8,7 @@ latest telemetry; the blocking verbs call `poll()` and an optional `tick` (the c
 setpoint streaming) while they wait, so a vehicle is never left without setpoints.
 
 Telemetry is stamped twice: the vehicle's `time_boot_ms` (the clock that matters for
-lockstep and for durations, WIRE.md) and the local monotonic arrival time.
+lockstep and for durations, docs/px4-mavlink.md) and the local monotonic arrival time.
 
 MAVLink 2 signing (`enable_signing`, `mavwire.signing`): everything sent is signed;
 every received frame is checked by `LinkSigning.check` before anything looks at it. With
@@ -68,7 +68,7 @@ AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
 CUSTOM_MODE_ENABLED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
-# PX4 (main, sub) modes (WIRE.md).
+# PX4 (main, sub) modes (docs/px4-mavlink.md).
 Mode = tuple[int, int]
 POSCTL: Mode = (3, 0)
 OFFBOARD: Mode = (6, 0)
@@ -138,7 +138,7 @@ class Kinematics:
 class Setpoint:
     """A SET_POSITION_TARGET_LOCAL_NED in the vehicle's own LOCAL_NED frame.
 
-    `type_mask` bit = 1 ignores the field (WIRE.md). Built by `bridge.setpoints`.
+    `type_mask` bit = 1 ignores the field (docs/px4-mavlink.md). Built by `bridge.setpoints`.
     """
 
     type_mask: int

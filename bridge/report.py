@@ -1,4 +1,4 @@
-"""Plain-text tables of run summaries (SPEC section 7 dicts) for the terminal and Markdown."""
+"""Plain-text tables of run summaries (docs/summary-schema.md) for the terminal and Markdown."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """What each UAV is sent: SET_POSITION_TARGET_LOCAL_NED in its own local frame.
 
-Modes (WIRE.md: PX4 realises acceleration setpoints open loop):
+Modes (docs/px4-mavlink.md: PX4 realises acceleration setpoints open loop):
 
 - `accel`: the allocated horizontal acceleration with a z position holding the altitude
   (type_mask 3387: x, y, velocities, afz, yaw and yaw rate ignored). The paper's

@@ -1,6 +1,6 @@
-"""The baseline for the comparative study: conventional sliding-mode guidance (SPEC section 6).
+"""The baseline for the comparative study: conventional sliding-mode guidance (docs/metrics.md).
 
-The paper's benchmark (doi:10.2514/1.G005098) is unavailable; SPEC section 6 fixes a
+The paper's benchmark (doi:10.2514/1.G005098) is unavailable; docs/metrics.md fixes a
 conventional law on the same engagement instead, with linear surfaces and a
 constant-plus-proportional reaching law:
 
@@ -34,7 +34,7 @@ import numpy as np
 from guidance.fixed_time import PowerTerm
 from guidance.gains import Gains, SmoothLayers
 
-# SPEC section 6: ranges that contain good gains (the grid search stays inside them)
+# docs/metrics.md: ranges that contain good gains (the grid search stays inside them)
 GAIN_RANGES: dict[str, tuple[float, float]] = {
     "c1": (0.3, 2.0),
     "c2": (0.2, 4.0),

@@ -1,4 +1,4 @@
-"""Settling-time bounds of the theorems, as printed and as corrected (SPEC section 2).
+"""Settling-time bounds of the theorems, as printed and as corrected (docs/errata.md).
 
 Thm stat_amr (eq:Tr), Thm stat_amtheta (ch8_eq:T_theta), Thm man_amr (eq:Tr_prime),
 Thm man_amtheta (ch8_eq:T_theta_prime) and the link theorem. The maneuvering bounds as
@@ -6,7 +6,7 @@ printed omit the platform's acceleration; corrected they are
 ``1/((K - d)(Ups - 1)) + 1/(K M - d)`` for the reaching phase. For the LOS rate the
 disturbance is a_ptheta/r, so the bound exists only for r above the validity radius
 ``a_ptheta_max e^(lam5/2e) / K4``; we evaluate it for r >= `R_REF_LOS_RATE`.
-All bounds assume unlimited acceleration: with the limits of SPEC section 4 they are
+All bounds assume unlimited acceleration: with the limits of docs/limits.md they are
 loose for the range and can be exceeded for the LOS rate (the tangential command
 K4 r sig(S3) is far above the limit at long range).
 """

@@ -1,6 +1,6 @@
 """Engagement kinematics between the equivalent agent U and the platform P.
 
-Range and line of sight from the Cartesian relative state (SPEC section 1):
+Range and line of sight from the Cartesian relative state (docs/conventions.md):
 ``theta = atan2(yP - yU, xP - xU)``, ``r = |pP - pU|``; the LOS-frame rotation
 (ch8_eq:am_transformation) and its inverse; angle wrap-around.
 

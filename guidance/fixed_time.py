@@ -7,7 +7,7 @@ Its derivative (eq:fr, with ``beta`` factored out) is
 
 an even function of ``x``.
 
-Erratum (SPEC section 2): the paper's remarks claim ``|x|^g(x) -> 0`` as ``x -> 0``. It
+Erratum (docs/errata.md): the paper's remarks claim ``|x|^g(x) -> 0`` as ``x -> 0``. It
 tends to 1, because ``g(x) ln|x| -> 0``. So ``sig`` jumps from -1 to +1 at 0; we take
 ``sig(0) = 0`` and ``sig'(0) = 0`` (the limit of the formula). eq:f_e_xi has two further
 misprints (lambda_3 for lambda_6, and e_xi^(...) for |e_xi|^(...)); the formula above is

@@ -1,4 +1,4 @@
-"""The SPEC section 7 summary of a *flown* engagement, from its recorded time series.
+"""The summary (docs/summary-schema.md) of a *flown* engagement, from its recorded time series.
 
 The reference simulator accumulates its metrics online; a flight (bridge, PIL) records
 one sample per guidance cycle instead and is summarised here with the same field names

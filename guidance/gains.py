@@ -35,7 +35,7 @@ class Gains:
     """Design parameters of Thm stat_amr, stat_amtheta, man_amr, man_amtheta and the link.
 
     Defaults are the paper's (Section "Performance Evaluations"), with the values it leaves
-    open chosen as in SPEC section 3: beta2 = beta1, (lam3, mu3) = (lam1, mu1),
+    open chosen as in docs/parameters.md: beta2 = beta1, (lam3, mu3) = (lam1, mu1),
     (lam4, mu4) = (lam5, mu5) = (lam2, mu2).
     """
 
@@ -83,7 +83,7 @@ class Gains:
     def los_rate_validity_radius(self, a_ptheta_max: float) -> float:
         """Thm man_amtheta's K4 > (a_ptheta_max / r) e^(lam5/2e) holds only for r above this.
 
-        SPEC section 2: the condition cannot hold as r -> 0, so it is reported, not refused.
+        docs/errata.md: the condition cannot hold as r -> 0, so it is reported, not refused.
         """
         return a_ptheta_max * math.exp(self.lam5 / (2.0 * math.e)) / self.K4
 

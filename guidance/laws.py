@@ -12,7 +12,7 @@ LOS rate, maneuvering (Thm man_amtheta; ch8_eq:am_theta_prime):
 Applied to the exact dynamics (eq:r_dynamics, eq:los_dynamics) each law gives the
 reaching law ``S_dot = -K sig(S)`` (plus the platform's acceleration as a disturbance).
 
-The `paper` variant is the published law with SPEC section 2's errata fixed. Because
+The `paper` variant is the published law with the errata of docs/errata.md fixed. Because
 ``|x|^g(x) -> 1`` at 0, its surface terms jump by ``2 beta`` and its reaching terms act as
 ``K sign(S)`` near 0: touchdown at ~beta1 = 0.1 m/s, a limit cycle of S2 and S_xi, and
 bang-bang commands. We implement it faithfully and report that behaviour.

@@ -1,4 +1,4 @@
-"""Actuator limits (SPEC section 4; the paper's cited scheme is unavailable).
+"""Actuator limits (docs/limits.md; the paper's cited scheme is unavailable).
 
 Each UAV's per-axis limit ``a_max`` is split over the three terms of eqn:compamab with the
 paper's fractions ``k_M, k_alpha, k_omega``, lever ``ell = max(sigma, 1 - sigma) L``:
@@ -24,7 +24,7 @@ from guidance.xp import ops
 
 @dataclass(frozen=True)
 class Limits:
-    """Per-vehicle limits and the fractions that split them (SPEC section 4)."""
+    """Per-vehicle limits and the fractions that split them (docs/limits.md)."""
 
     v_max: float = 25.0  # m/s, per vehicle (norm)
     a_max: float = 25.0  # m/s^2, per vehicle per axis
@@ -86,7 +86,7 @@ AccelScheme = Callable[
 def radial_priority(
     a_r: np.ndarray, a_t: np.ndarray, a_limit: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Clip a_ur to +-a_limit, then a_utheta to the remaining norm (SPEC section 4).
+    """Clip a_ur to +-a_limit, then a_utheta to the remaining norm (docs/limits.md).
 
     Returns (a_r, a_theta, radial_active, tangential_active).
     """
@@ -124,7 +124,7 @@ def limit_speed(
     v_limit: float,
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Keep |v| <= v_limit over one held step (SPEC section 5).
+    """Keep |v| <= v_limit over one held step (docs/simulation.md).
 
     If the step would take |v| beyond the limit, the excess of the acceleration component
     along v is removed, then the new velocity's norm is clipped. A velocity that is already

@@ -1,4 +1,4 @@
-"""The landing platform's maneuver model (SPEC section 3) and its RK4 propagation.
+"""The landing platform's maneuver model (docs/parameters.md) and its RK4 propagation.
 
 A maneuver is a constant (lateral, longitudinal) acceleration in the platform's own frame:
 longitudinal along its velocity, lateral perpendicular to it, positive to the left in the
@@ -35,7 +35,7 @@ class Maneuver:
 
     @property
     def magnitude(self) -> float:
-        """|a_p|: the bound used for a_pr_max and a_ptheta_max (SPEC section 3)."""
+        """|a_p|: the bound used for a_pr_max and a_ptheta_max (docs/parameters.md)."""
         return math.hypot(self.lateral, self.longitudinal)
 
     def as_dict(self) -> dict[str, float]:

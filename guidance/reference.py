@@ -6,7 +6,7 @@ reference simulator does (double integrators, exact for the held input) and maps
 both UAVs with eqn:compvab / eqn:compamab, so the two references are always one rigid
 motion: |p_A_ref - p_B_ref| = L exactly. An autopilot's position controller tracking them
 (position + velocity + acceleration feed-forward) rejects drag and thrust bias, which an
-open-loop acceleration setpoint cannot (WIRE.md).
+open-loop acceleration setpoint cannot (docs/px4-mavlink.md).
 
 `terminal_command` keeps U over a moving platform once the guidance has delivered it
 (r below the terminal radius, where the paper's laws are singular): PD tracking of the

@@ -56,7 +56,7 @@ class LinkGeometry:
 
 @dataclass(frozen=True)
 class SimSettings:
-    """Reference-simulation settings (SPEC section 5)."""
+    """Reference-simulation settings (docs/simulation.md)."""
 
     dt: float = 0.01  # s, the paper's Ts
     t_max: float = 150.0  # s, time-out

@@ -1,4 +1,4 @@
-"""The reference simulator (SPEC section 5), batched over runs.
+"""The reference simulator (docs/simulation.md), batched over runs.
 
 Fixed step dt with commands held over the step. U and the link are double integrators
 integrated exactly for the held (limited) input: velocity by the applied acceleration,
@@ -9,7 +9,7 @@ and fails on any non-finite state. Runs that end leave the active set and keep t
 final state.
 
 `simulate_batch` advances N runs of one plan at once (numpy over runs) and returns their
-summaries (SPEC section 7); `simulate` is the one-run case with the full time series.
+summaries (docs/summary-schema.md); `simulate` is the one-run case with the full time series.
 Metrics accumulate online, so a 10,000-run study keeps no full time series in memory.
 """
 
@@ -44,7 +44,7 @@ FLAGS = ("lim_radial", "lim_tangential", "lim_speed", "lim_alpha", "lim_omega")
 
 @dataclass
 class SimResult:
-    """One run: its case, summary (SPEC section 7) and, if recorded, the time series."""
+    """One run: its case, summary (docs/summary-schema.md) and, if recorded, the time series."""
 
     case: Case
     summary: dict[str, Any]
@@ -191,7 +191,7 @@ def simulate_batch(
             row = np.full((n, 2), np.nan)
             row[ids, 0], row[ids, 1] = st["xu"], st["yu"]
             traj.append(row)
-        # integrate U and the link exactly for the held input (SPEC section 5)
+        # integrate U and the link exactly for the held input (docs/simulation.md)
         st["xu"] = st["xu"] + 0.5 * (st["vxu"] + d.vx_next) * dt
         st["yu"] = st["yu"] + 0.5 * (st["vyu"] + d.vy_next) * dt
         st["vxu"], st["vyu"] = d.vx_next, d.vy_next

@@ -3,7 +3,7 @@
 One process hosts N emulated PX4 vehicles (default 2) in one world. Vehicle i has system
 id i+1, component 1, binds UDP 127.0.0.1:14580+i and sends to 127.0.0.1:14540+i and to
 the last address that sent it a valid frame, like PX4 SITL instance i. MAVSDK and
-pymavlink fly it as they fly PX4 (see ../shared/WIRE.md for the behaviour reproduced).
+pymavlink fly it as they fly PX4 (see docs/px4-mavlink.md for the behaviour reproduced).
 
 Command line: ``tandem emulate [--scenario FILE --case NAME] [--airborne] [--lockstep]
 [--coupling none|rigid] [--response ideal|lag|px4] ...`` or ``python -m sim_autopilot``;

@@ -8,7 +8,7 @@ addressed to it (target system 0 or its own) and signs with its own key.
 
 Each datagram is parsed on its own (pymavlink, robust parsing), so a
 truncated or corrupt frame never swallows the next one. Messages are handled with PX4's
-semantics (see WIRE.md); the vehicle state lives in the node (`Node` in node.py).
+semantics (see docs/px4-mavlink.md); the vehicle state lives in the node (`Node` in node.py).
 
 With signing (`mavwire.signing`), everything sent is signed, and each received frame
 is checked before anything else looks at it: a refused frame is dropped silently, as PX4's

@@ -2,7 +2,7 @@
 
 A profile is the platform's initial state (paper frame, X = North, Y = East, about the
 publisher's stated origin) and a list of maneuver segments (duration, lateral and
-longitudinal acceleration as in SPEC section 3); the last segment lasts forever. The
+longitudinal acceleration as in docs/parameters.md); the last segment lasts forever. The
 motion uses the reference simulator's model (`guidance.platform.rk4_step`, 10 ms steps).
 
 Clocks: in real time the publisher stamps UNIX time and publishes at `rate_hz`, moving

@@ -1,23 +1,23 @@
-"""The comparative study (paper, "Comparative performance analysis"; SPEC section 6).
+"""The comparative study (paper, "Comparative performance analysis"; docs/metrics.md).
 
-The paper's law against the baseline (`guidance.baseline`, SPEC section 6) and our
+The paper's law against the baseline (`guidance.baseline`, docs/metrics.md) and our
 `smooth` variant, on the stationary scenario's four landing angles: the eight metrics
 (`studies.metrics.EIGHT`) per angle and law, and a plain statement of every metric and
 angle where the paper's law does not beat the baseline. Lower is better on every metric;
 a convergence time of "never" (None) is worse than any time, and two "never"s tie.
 
 Baseline gains come from `tune_baseline`, a small reproducible coordinate grid search
-(SPEC section 6): minimise the mean landing time over the four angles, subject to every
-run succeeding (landed, soft, no UAV limit exceeded, SPEC section 5 tolerances) on the four
-angles **and** on a tuning set of `TUNING_RUNS` random initial conditions drawn with
-`TUNING_SEED`, disjoint from the Monte Carlo seeds. Stage 1 grids the range channel
+(docs/metrics.md): minimise the mean landing time over the four angles, subject to every run
+succeeding (landed, soft, no UAV limit exceeded, the tolerances of docs/simulation.md) on
+the four angles **and** on a tuning set of `TUNING_RUNS` random initial conditions drawn
+with `TUNING_SEED`, disjoint from the Monte Carlo seeds. Stage 1 grids the range channel
 (c1, k1, q1) with a fixed LOS channel, stage 2 the LOS channel (c2, k2, q2) with the best
 range gains, stage 3 the range channel again with the best LOS gains (skipped when stage 2
-kept the starting LOS gains: it would repeat stage 1). Grids stay inside
-the ranges of SPEC section 6 (`guidance.baseline.GAIN_RANGES`). Ties in the objective go to
-the lower total ISCE. While tuning, runs are cut at `TUNING_T_MAX_S` (the paper's law lands
-every Monte Carlo run within 40 s; gains that need longer cannot win). The result is
-shipped in `scenarios/baseline-gains.toml`.
+kept the starting LOS gains: it would repeat stage 1). Grids stay inside the ranges of
+docs/metrics.md#baseline (`guidance.baseline.GAIN_RANGES`). Ties in the objective go to the
+lower total ISCE. While tuning, runs are cut at `TUNING_T_MAX_S` (the paper's law lands
+every Monte Carlo run within 40 s; gains that need longer cannot win). The result is shipped
+in `scenarios/baseline-gains.toml`.
 """
 
 from __future__ import annotations
@@ -152,7 +152,10 @@ def tune_baseline(
     for key, grid in (*GRID_RANGE.items(), *GRID_LOS.items()):
         lo, hi = GAIN_RANGES[key]
         if not all(lo <= v <= hi for v in grid):
-            raise ValueError(f"{key}: grid {grid} leaves SPEC section 6's range [{lo}, {hi}]")
+            raise ValueError(
+                f"{key}: grid {grid} leaves the documented range [{lo}, {hi}] "
+                "(docs/metrics.md#baseline)"
+            )
     angles = [c.with_law("baseline") for c in scenario.cases]
     cases = [replace(c, sim=replace(c.sim, t_max=TUNING_T_MAX_S))
              for c in angles + tuning_cases(angles[0], TUNING_SEED, TUNING_RUNS)]  # fmt: skip
@@ -200,14 +203,14 @@ def gains_toml(t: TuneResult) -> str:
     g = t.gains.as_dict()
     b = t.best
     lines = [
-        "# Baseline gains for the comparative study (SPEC section 6), written by",
+        "# Baseline gains for the comparative study (docs/metrics.md), written by",
         "# `tandem compare --tune` (studies.compare.tune_baseline, see its docstring):",
         "# a three-stage coordinate grid search (range (c1, k1, q1) -> LOS (c2, k2, q2) ->",
         "# range again) minimising the mean landing time over the four landing angles,",
         f"# subject to every run succeeding on them and on {TUNING_RUNS} random initial",
         f"# conditions (seed {TUNING_SEED}, disjoint from the Monte Carlo seeds); runs cut at",
         f"# {TUNING_T_MAX_S:g} s; ties to the lower total ISCE. Stage 3 is skipped when stage 2",
-        "# keeps the starting LOS gains. Grids (inside SPEC section 6's ranges):",
+        "# keeps the starting LOS gains. Grids (inside the ranges of docs/metrics.md#baseline):",
         *(f"#   {k} in {list(v)}" for k, v in (*GRID_RANGE.items(), *GRID_LOS.items())),
         f"#   stage 1 fixes {START_LOS}",
         f"# Stages run: {sorted({e['stage'] for e in t.evaluated})}.",
@@ -372,14 +375,14 @@ def markdown_report(cmp: Comparison) -> str:
         "# Comparative study: paper vs baseline vs smooth",
         "",
         "Stationary scenario, four landing angles (paper, 'Comparative performance analysis').",
-        "Baseline (SPEC section 6): S1 = r_dot + c1 r, S2 = rho_dot + c2 rho, "
+        "Baseline (docs/metrics.md): S1 = r_dot + c1 r, S2 = rho_dot + c2 rho, "
         "S_dot = -k sign(S) - q S, same link controller and limits; gains "
         + ", ".join(f"{k} = {v:g}" for k, v in g.items())
         + " (grid search, `tandem compare --tune`).",
         "Lower is better everywhere. Convergence times T(S) = first time after which |S| "
         "stays below eps = 0.001 until landing; 'never' = it does not stay (the paper law's "
-        "S2 limit cycle, SPEC section 2); 'enter' = first time below eps.",
-        "RMSE is the mean over the samples until landing (SPEC section 6), so it does not "
+        "S2 limit cycle, docs/errata.md); 'enter' = first time below eps.",
+        "RMSE is the mean over the samples until landing (docs/metrics.md), so it does not "
         "reward landing sooner: a law that closes fast spends a larger share of its samples "
         "at long range. Efforts and energies are sums over the run on the applied "
         "accelerations, so they do reward landing sooner.",

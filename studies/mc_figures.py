@@ -3,7 +3,7 @@
 `panels_figure` is the paper's four panels per case: all trajectories (decimated, from
 `RunRecord.traj`), landing-angle error per run, final range per run and final link error
 per run; `histograms_figure` adds the distributions. Failed runs are drawn in red and the
-SPEC section 5 tolerances as dashed lines. Functions return Figures (no file I/O here).
+the tolerances of docs/simulation.md as dashed lines. Functions return Figures (no file I/O here).
 Plots use the paper's drawing convention of `studies.figures`: Y = East across, X = North up.
 """
 

@@ -1,11 +1,11 @@
-"""The paper's eight performance indices (SPEC section 6), offline on a time series.
+"""The paper's eight performance indices (docs/metrics.md), offline on a time series.
 
-Section "Comparative performance analysis" of the paper, made precise by SPEC section 6.
+Section "Comparative performance analysis" of the paper, made precise by docs/metrics.md.
 Over the samples at which a command was computed (100 Hz, until landing):
 
 * convergence times T(s_r0), T(s_rho0): the first time after which |S1| (resp. |S2|) stays
   below eps = 0.001 until landing ("stay"), and separately the first time it is below eps
-  ("enter"); ``None`` means never (the paper law's S2 limit cycle never stays, SPEC 2);
+  ("enter"); ``None`` means never (the paper law's S2 limit cycle never stays, docs/errata.md);
 * RMSE_r = sqrt(mean r^2), RMSE_rho = sqrt(mean rho^2);
 * IACE = sum |a_U| dt, ISCE = sum |a_U|^2 dt, E_A = sum |a_A|^2 dt, E_B = sum |a_B|^2 dt,
   all on the applied (limited) accelerations;

@@ -1,4 +1,4 @@
-"""Monte Carlo studies (paper, Monte Carlo paragraph; SPEC section 3), seeded and batched.
+"""Monte Carlo studies (paper, Monte Carlo paragraph; docs/parameters.md), seeded and batched.
 
 A study is a TOML file (`scenarios/montecarlo-case1.toml`, `...-case2.toml`):
 
@@ -16,7 +16,7 @@ A study is a TOML file (`scenarios/montecarlo-case1.toml`, `...-case2.toml`):
     [sample]                            # uniform [lo, hi] per sampled field
     landing_angle_deg = [-180.0, 180.0]
 
-    [tolerances]                        # SPEC section 5
+    [tolerances]                        # docs/simulation.md
     landing_angle_error_deg = 1.0
     los_error_deg = 0.5
     link_error_deg = 1.0
@@ -311,7 +311,7 @@ def scenario_toml(doc: dict[str, Any], header: str = "") -> str:
 
 @dataclass
 class RunRecord:
-    """One run: its index, sampled parameters, summary (SPEC 7) and decimated trajectory."""
+    """One run: index, sampled parameters, summary (docs/summary-schema.md), trajectory."""
 
     index: int
     sample: dict[str, float]
@@ -395,7 +395,7 @@ def run_montecarlo(
 
 
 def failure_reasons(summary: dict[str, Any], tolerances: dict[str, float]) -> list[str]:
-    """Why a run fails SPEC section 5 (empty if it succeeds)."""
+    """Why a run fails docs/simulation.md (empty if it succeeds)."""
     out = []
     if not summary["landed"]:
         out.append(f"not landed ({summary['outcome']} at t = {summary['t_end_s']:.2f} s)")
@@ -527,7 +527,7 @@ def summarise(result: MonteCarloResult, wall_s: float | None = None) -> dict[str
         "limit_activity": limits,
         "bounds_s": bounds,
         "bounds_vs_measured": bound_vs,
-        "bounds_note": "the bounds assume unlimited acceleration (SPEC section 2)",
+        "bounds_note": "the bounds assume unlimited acceleration (docs/errata.md)",
         "peak": peak,
         "failed": failed,
         "params": result.params,
@@ -551,7 +551,7 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def table_rows(result: MonteCarloResult) -> list[dict[str, Any]]:
-    """The per-run table: index, seed, sampled parameters, success and the SPEC-7 fields."""
+    """The per-run table: index, seed, sampled parameters, success, the summary fields."""
     rows = []
     for r in result.records:
         why = failure_reasons(r.summary, result.spec.tolerances)

@@ -1,6 +1,6 @@
 """`tandem montecarlo` and `tandem compare`: the paper's studies, written to a run directory.
 
-montecarlo SPEC.toml  ->  runs.csv (one row per run: the SPEC-7 fields flattened),
+montecarlo STUDY.toml  ->  runs.csv (one row per run: the summary fields flattened),
     summary.json (success rate, worst/percentile errors, landing times, limit activity,
     bounds vs measured), failed.json + failed/run-NNNNN.toml (each rerunnable alone with
     `tandem sim`), trajectories.npz (decimated), panels.png (the paper's four panels) and
@@ -190,7 +190,7 @@ def run_compare_cmd(args: argparse.Namespace) -> int:
             raise ValueError(f"--workers: must be >= 1 (got {args.workers})")
         out = run_dir(args.out, args.force)
         if args.tune:
-            print("tuning the baseline (grid search, SPEC section 6) ...")
+            print("tuning the baseline (grid search, docs/metrics.md) ...")
             tuned = compare.tune_baseline(
                 scenario,
                 workers=args.workers,

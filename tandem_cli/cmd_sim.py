@@ -1,6 +1,6 @@
 """`tandem sim`: run a scenario file through the reference simulator and write the results.
 
-Per case: `<case>/summary.json` (SPEC section 7), `<case>/series.npz` (every signal),
+Per case: `<case>/summary.json` (docs/summary-schema.md), `<case>/series.npz` (every signal),
 `<case>/panels.png` (the paper's twelve panels); for the file: one PNG per panel with all
 cases overlaid, `summary.json` and `table.md`. Exit code 1 if any case did not land softly.
 """

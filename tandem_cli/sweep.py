@@ -7,8 +7,9 @@ simulated platform on the mission clock, the bridge's `Mission` flying the whole
 `tandem demo` does (take-off, guidance, descent onto the platform, disarm). Each run is classified:
 
     delivered  softly (relative speed under the scenario's soft speed at the gate) and
-               landed on the platform, disarmed; `spec` says whether every SPEC tolerance
-               (landing angle, link angle, LOS, touchdown range) held too
+               landed on the platform, disarmed; `spec` says whether every tolerance of
+               docs/simulation.md (landing angle, link angle, LOS, touchdown range)
+               held too
     held       not delivered, but it ended in a commanded hold (safety reason given)
     failed     anything else: an exception, a hold not confirmed, or a vehicle that is
                neither in Hold nor landed nor braking on a zero-velocity setpoint
@@ -198,7 +199,9 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     safe = all(ok for ok, _ in ends)
     landed = oc.state == "DONE" and all(w == "landed, disarmed" for _, w in ends)
     if safe and landed and s.get("soft"):
-        result = "delivered"  # softly; `spec` says whether inside the SPEC tolerances
+        result = (
+            "delivered"  # softly; `spec` says whether inside the tolerances of docs/simulation.md
+        )
     elif safe and oc.state in ("HOLD", "ABORTED") and s.get("safety"):
         result = "held"
     else:
@@ -270,7 +273,7 @@ def _f(x: Any, fmt: str) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One line per cell and mission: outcome, landing errors, time to land."""
     head = (
-        "| loss | jitter [ms] | dup+reorder | case | result | SPEC | t_land [s] | r [m] | "
+        "| loss | jitter [ms] | dup+reorder | case | result | in tolerance | t_land [s] | r [m] | "
         "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | wall [s] | reason |\n"
         "|---:|---:|:---:|:---|:---|:---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
     )

@@ -46,7 +46,7 @@ def test_demo_delivers(tmp_path, scenario, case):
     s = oc.summary
     assert oc.delivered, oc.reason
     assert oc.state == "DONE"
-    # SPEC 5 tolerances at the delivery, touchdown on the deck within 0.1 m
+    # the tolerances of docs/simulation.md at the delivery, touchdown on the deck within 0.1 m
     assert s["soft"] and s["v_rel_final_mps"] < 0.2
     assert abs(s["landing_angle_error_deg"]) < 1.0
     assert abs(s["link_error_deg"]) < 1.0

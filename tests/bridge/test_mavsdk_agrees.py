@@ -57,7 +57,7 @@ def _mavsdk_path() -> tuple[float, tuple[int, int]]:
             lambda: sdk.system_count() == 1 and sdk.get_systems()[0].has_autopilot(), 10, "system"
         )
         system = sdk.get_systems()[0]
-        action, offboard = Action(system), Offboard(system)  # keep referenced (WIRE.md)
+        action, offboard = Action(system), Offboard(system)  # keep referenced (docs/px4-mavlink.md)
         _wait(lambda: emu.stats(0)["sent"].get(148, 0) > 0, 3, "AUTOPILOT_VERSION")
         action.arm()
         action.takeoff()

@@ -1,4 +1,4 @@
-"""The baseline law (SPEC section 6): closed-loop identity, gains file, tuning set, outcomes."""
+"""The baseline law (docs/metrics.md): closed-loop identity, gains file, tuning set, outcomes."""
 
 from __future__ import annotations
 
@@ -183,5 +183,8 @@ def test_tune_baseline_picks_the_best_succeeding_gains(stationary, monkeypatch) 
     assert t.gains.q1 in (4.0, 8.0) and t.gains.c1 == 0.8
     assert compare.parse_gains(compare.gains_toml(t), "tuned") == t.gains
     monkeypatch.setattr(compare, "GRID_LOS", {"c2": (9.0,), "k2": (0.2,), "q2": (1.0,)})
-    with pytest.raises(ValueError, match=r"c2: grid \(9.0,\) leaves SPEC section 6's range"):
+    with pytest.raises(
+        ValueError,
+        match=r"c2: grid \(9.0,\) leaves the documented range \[0.2, 4.0\]",
+    ):
         compare.tune_baseline(stationary)

@@ -39,7 +39,7 @@ def test_derivative_along_a_trajectory(lam: float, mu: float) -> None:
 
 @pytest.mark.parametrize(("lam", "mu"), PAIRS)
 def test_small_and_zero_arguments(lam: float, mu: float) -> None:
-    """|x|^g -> 1 as x -> 0 (SPEC erratum): sig jumps to +-1, sig(0) = 0, F -> 0."""
+    """|x|^g -> 1 as x -> 0 (erratum, docs/errata.md): sig jumps to +-1, sig(0) = 0, F -> 0."""
     assert sig(0.0, lam, mu) == 0.0
     assert dsig(0.0, lam, mu) == 0.0
     assert sig(1e-8, lam, mu) == pytest.approx(1.0, abs=1e-12)

@@ -161,7 +161,7 @@ def test_link_law_gives_reaching_law(law: str) -> None:
 
 
 def test_paper_surface_terms_do_not_vanish_at_zero_but_smooth_ones_do() -> None:
-    """SPEC erratum: S1 -> r_dot + beta1 as r -> 0+ for the paper law; -> r_dot for smooth."""
+    """docs/errata.md: S1 -> r_dot + beta1 as r -> 0+ for the paper law; -> r_dot for smooth."""
     paper, smooth = LawSet.build(law="paper"), LawSet.build(law="smooth")
     assert float(paper.range_surface(1e-9, 0.0)) == pytest.approx(0.1, rel=1e-6)
     assert abs(float(smooth.range_surface(1e-9, 0.0))) < 1e-8

@@ -1,4 +1,4 @@
-"""Limits of SPEC section 4 and the speed limit of section 5."""
+"""Limits of docs/limits.md and the speed limit of section 5."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The expected outcomes of SPEC section 5, and the errata's consequences, measured."""
+"""The expected outcomes of docs/simulation.md, and the errata's consequences, measured."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def test_no_uav_exceeds_its_limits(runs: Runs, kind: str, law: str) -> None:
 
 
 def test_paper_law_touches_down_at_beta1_and_keeps_a_limit_cycle(runs: Runs) -> None:
-    """SPEC section 2: |x|^g -> 1 at 0, so closing speed -> beta1 and S2/S_xi keep cycling."""
+    """docs/errata.md: |x|^g -> 1 at 0, so closing speed -> beta1 and S2/S_xi keep cycling."""
     for res in runs[("stationary", "paper")]:
         s = res.summary
         assert 0.07 < s["touchdown_speed_mps"] < 0.13
@@ -114,7 +114,7 @@ def test_maneuvering_bound_corrected_for_the_disturbance(runs: Runs) -> None:
 
 @pytest.mark.parametrize("name", ["px4-stationary", "px4-maneuvering"])
 def test_stock_px4_limit_scenarios_land_softly(name: str) -> None:
-    """The shipped scenarios for stock PX4 limits (12 m/s, 5 m/s^2) meet SPEC's tolerances."""
+    """The stock-PX4-limit scenarios (12 m/s, 5 m/s^2) meet docs/simulation.md's tolerances."""
     sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml")
     for res in simulate_batch(list(sc.cases)):
         s = res.summary

@@ -13,7 +13,7 @@ from sim_autopilot import EmulatorConfig, VehicleConfig
 from sim_autopilot.scenario import config_from_case, load_case
 
 STATIONARY = Path(__file__).resolve().parents[2] / "scenarios" / "paper-stationary.toml"
-ACCEL_Z_POS = 2363  # z position + horizontal acceleration (WIRE.md)
+ACCEL_Z_POS = 2363  # z position + horizontal acceleration (docs/px4-mavlink.md)
 
 
 def lockstep_flight(emu_factory, n_steps, response="px4", coupling="rigid", seed=7):

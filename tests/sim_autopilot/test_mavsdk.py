@@ -36,7 +36,7 @@ def flown():
         )
     )
     emu = Emulator(cfg).start()
-    # Trap (WIRE.md): Configuration(ComponentType...) crashes; use the factory.
+    # Trap (docs/px4-mavlink.md): Configuration(ComponentType...) crashes; use the factory.
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     result = sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
     assert result.name == "SUCCESS"
@@ -58,7 +58,7 @@ def test_mavsdk_discovers_arms_takes_off_and_flies_offboard(flown):
     systems = {s.get_system_id(): s for s in sdk.get_systems()}
     assert set(systems) == {1, 2}
     sys1 = systems[1]
-    # Plugins must stay referenced (WIRE.md): their streams stop when collected.
+    # Plugins must stay referenced (docs/px4-mavlink.md): their streams stop when collected.
     action, offboard, telemetry = Action(sys1), Offboard(sys1), Telemetry(sys1)
 
     # Observed trap: right after discovery, before AUTOPILOT_VERSION has been answered,

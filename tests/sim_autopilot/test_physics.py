@@ -38,7 +38,7 @@ def rigid(xi=0.7, omega=0.3, sigma=0.5, masses=(1.5, 1.5), m_p=1.0, L=2.0, v=(3.
 
 
 def state(w):
-    """U, xi, omega of the body read back from the two vehicles (SPEC section 1 inverse)."""
+    """U, xi, omega of the body read back from the two vehicles (docs/conventions.md inverse)."""
     pa, pb = np.array(w.p[0][:2]), np.array(w.p[1][:2])
     va, vb = np.array(w.v[0][:2]), np.array(w.v[1][:2])
     d = pa - pb
@@ -172,7 +172,7 @@ def test_lag_response_is_first_order():
 
 
 def test_px4_acceleration_is_open_loop_and_drag_limited():
-    # WIRE.md: with SIH_KDV = 1, a_x = 1 m/s^2 for ~2.9 s gave only ~1 m/s.
+    # docs/px4-mavlink.md: with SIH_KDV = 1, a_x = 1 m/s^2 for ~2.9 s gave only ~1 m/s.
     veh, prm = vehicle("px4")
     hist = fly(veh, prm, lambda t, p, v: Targets(acc=(1.0, 0.0, 0.0)), 2.9)
     assert 0.8 < hist[-1][1][0] < 1.0
@@ -183,7 +183,7 @@ def test_px4_acceleration_is_open_loop_and_drag_limited():
 
 
 def test_px4_feed_forward_tracking_compensates_drag():
-    # WIRE.md: position + velocity + acceleration feed-forward gave ~89% of a t.
+    # docs/px4-mavlink.md: position + velocity + acceleration feed-forward gave ~89% of a t.
     veh, prm = vehicle("px4")
     a = 1.0
 

@@ -1,4 +1,4 @@
-"""The wire protocol against PX4's semantics (WIRE.md), with a pymavlink client."""
+"""The wire protocol against PX4's semantics (docs/px4-mavlink.md), with a pymavlink client."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ VELOCITY = 0b1101_1100_0111
 ACCEL_ONLY = 0x0C3F  # what MAVSDK's set_acceleration_ned sends
 POS_VEL = 0b1101_1100_0000
 POS_VEL_ACC = 0b1000_0000_0000  # 2048
-Z_POS_XY_ACC = 2363  # WIRE.md: z position + horizontal acceleration
+Z_POS_XY_ACC = 2363  # docs/px4-mavlink.md: z position + horizontal acceleration
 
 
 def airborne(**kw):

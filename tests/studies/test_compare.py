@@ -61,7 +61,7 @@ def test_rows_cover_every_angle_law_and_metric(cmp: compare.Comparison) -> None:
         for key, _, _ in EIGHT:
             assert row[key] == "never" or row[key] >= 0.0
     paper = [r for r in rows if r["law"] == "paper"]
-    # SPEC section 2: the paper law's S2 limit cycle never stays within eps
+    # docs/errata.md: the paper law's S2 limit cycle never stays within eps
     assert all(r["T_s2_s"] == "never" for r in paper)
     text = io.StringIO()
     w = csv.DictWriter(text, fieldnames=list(rows[0]))

@@ -1,4 +1,4 @@
-"""The eight metrics (SPEC section 6) on synthetic series with hand-computed values, and the
+"""The eight metrics (docs/metrics.md) on synthetic series with hand-computed values, and the
 simulator's online metrics against the offline functions on recorded runs."""
 
 from __future__ import annotations

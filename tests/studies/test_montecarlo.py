@@ -181,7 +181,7 @@ def test_spec_errors_name_field_and_rule(text: str, match: str) -> None:
 @pytest.mark.parametrize("law", ["paper", "smooth"])
 @pytest.mark.parametrize("which", ["case1", "case2"])
 def test_paper_claims_at_100_runs(which: str, law: str, spec1, spec2) -> None:
-    """SPEC section 5: every run lands softly, errors within tolerance, no limit exceeded."""
+    """docs/simulation.md: every run lands softly, errors within tolerance, no limit exceeded."""
     spec = (spec1 if which == "case1" else spec2).with_(runs=100, chunk=100, law=law,
                                                          trajectory_every=0)  # fmt: skip
     s = mc.summarise(mc.run_montecarlo(spec))
