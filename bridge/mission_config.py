@@ -50,8 +50,9 @@ class MissionConfig:
     # needs) or "minimal" (only what it needs: a telemetry radio, bridge.links.STREAMS)
     streams: str = "all"
     # setpoints (and LOCAL_POSITION_NED) per second per vehicle when below the guidance
-    # rate (a telemetry radio); None: one per cycle. Real time only: lockstep releases
-    # each world step with a setpoint.
+    # rate (a telemetry radio); None: one per cycle. In lockstep the radio is emulated (the
+    # world steps on a setpoint): the held pair is re-sent each step, a new one every
+    # 1/rate s, and the measured states move on at the same rate.
     setpoint_rate_hz: float | None = None
     t_max_s: float | None = None
 
@@ -65,17 +66,11 @@ class MissionConfig:
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
             )
         spr = self.setpoint_rate_hz
-        if spr is not None:
-            if not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
-                raise ValueError(
-                    f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
-                    f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
-                )
-            if self.lockstep:
-                raise ValueError(
-                    "setpoint_rate_hz (--setpoint-rate, --radio): lockstep needs a setpoint "
-                    "every world step; fly in real time (--realtime) for a lower rate"
-                )
+        if spr is not None and not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
+            raise ValueError(
+                f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
+                f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
+            )
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
         if self.end not in ("land", "hold"):
