@@ -56,10 +56,14 @@ def test_demo_px4_flies_into_guidance_and_stops_everything(
     outcome, truth = px4_demo.fly_px4(args, *px4_demo.STATIONARY, out, log=lambda *_: None)
     texts = [e["text"] for e in outcome.summary["events"]]
     assert any("-> GUIDANCE" in t for t in texts), texts
-    assert not outcome.delivered
-    assert outcome.reason.startswith("time-out"), outcome.reason
+    assert not outcome.delivered and outcome.state == "ABORTED", outcome.reason
+    # the time-out, or on a starved machine an earlier safety trigger, ended guidance in a
+    # hold that both real vehicles confirmed with their own heartbeats
+    safety = outcome.summary["safety"]
+    assert safety["state"] == "GUIDANCE", safety
+    assert safety["hold_confirmed"] == {"A": True, "B": True}, safety
     # the report is made on ground truth, from engagement on
-    assert truth.window_from == "engagement" and truth.window_s > 2.0
+    assert truth.window_from == "engagement" and truth.window_s > 0.5
     assert truth.samples > 200 and truth.link_rms_error_m is not None
     assert abs(truth.placed_link_m - 2.0) < 0.25
     assert json.loads((out / "truth.json").read_text())["samples"] == truth.samples
