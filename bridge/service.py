@@ -1,7 +1,13 @@
-"""The guidance service: one mission as an explicit state machine, safety always on.
+"""The guidance service: one mission, sequenced by a small state machine, safety always on.
 
     CONNECT -> PREFLIGHT -> ARM -> TAKEOFF -> GUIDANCE -> TERMINAL -> LAND -> DONE
                                    (any flying state) --safety--> HOLD -> ABORTED
+
+This module does the I/O and the sequencing only; the parts are pure and tested apart:
+the states and transitions (`bridge.states`, every transition with its named condition),
+the guidance cycle from measured states to setpoints (`bridge.cycle`), the safety
+triggers (`bridge.safety`), the terminal phase: gate, descent, touchdown
+(`bridge.terminal`), the configuration (`bridge.mission_config`).
 
 CONNECT: a heartbeat from both (PX4 autopilot, component 1), their origins
 (GPS_GLOBAL_ORIGIN, else HOME_POSITION), telemetry rates. PREFLIGHT: both report
@@ -10,8 +16,7 @@ position, |A-B| within tolerance of L, the platform fresh and finite, the vehicl
 loss behaviour (COM_OF_LOSS_T, COM_OBL_RC_ACT) stated (or set to Hold). ARM: position
 setpoints stream, both switch to OFFBOARD, both arm. TAKEOFF: one shared climb profile
 so both reach the mission altitude together. GUIDANCE: each cycle the paper's guidance
-on the measured states (`guidance.controller.Guidance`), setpoints per mode
-(`bridge.setpoints`). TERMINAL: once delivered (range, relative speed, LOS error inside
+on the measured states. TERMINAL: once delivered (range, relative speed, LOS error inside
 tolerance), track the platform horizontally and descend onto it. LAND: disarm on the
 ground (or HOLD above the platform when asked). Every transition is logged.
 
@@ -25,6 +30,10 @@ Clocks: in lockstep the vehicles' `time_boot_ms` is the mission clock (one emula
 world), the cycle is paced by their telemetry and the platform publisher is paced by the
 clock the service publishes (`bridge.platform.SimClock`); in real time the monotonic
 clock paces a fixed-rate loop and ages are arrival ages.
+
+Over 500 lines because the I/O of one mission is one sequence (connect, preflight, arm,
+take off, fly, hold, finish) that reads best in one place; each step's computation lives
+in the pure modules above.
 """
 
 from __future__ import annotations
@@ -35,14 +44,17 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
+from bridge import safety
 from bridge import setpoints as sp
-from bridge.frames import CommonFrame, ned_to_paper
+from bridge import states as st
+from bridge.cycle import Formation, GuidanceCycle, Measured, engagement
+from bridge.frames import CommonFrame
 from bridge.links import (
     OFFBOARD,
     ON_GROUND,
@@ -53,22 +65,24 @@ from bridge.links import (
     mode_name,
     wait_readable,
 )
-from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
+from bridge.mission_config import MissionConfig
+from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
+from bridge.safety import EndHold, SafetyStop
+from bridge.terminal import (
+    delivery_text,
+    judge_delivery,
+    judge_touchdown,
+    press_target,
+    terminal_step,
+)
 from guidance.controller import Guidance
-from guidance.engagement import relative_state, wrap
 from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
-from guidance.formation import FormationKeeper
 from guidance.gnss import GnssCorrection, at_time
-from guidance.reference import FormationReference, terminal_command
-from guidance.scenarios import Case
 
-G = 9.80665
-ANGLE_TOL_DEG = 1.0  # SPEC 5: landing-angle and link errors under 1 deg
-TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
-TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
+__all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
+
 LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
-FLYING = ("ARM", "TAKEOFF", "GUIDANCE", "TERMINAL")
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
     1: "Altitude mode (without manual input PX4 descends)",
@@ -79,146 +93,6 @@ OBL_ACTIONS = {
     6: "Terminate (motors off)",
     7: "Disarm",
 }
-
-
-class SafetyStop(Exception):  # noqa: N818 - a stop, not an error
-    """A safety trigger; the message is the reason."""
-
-
-@dataclass(frozen=True)
-class MissionConfig:
-    """How a mission is flown (the scenario's Case says what is flown)."""
-
-    case: Case
-    setpoint_mode: str = "track"
-    rate_hz: float = 100.0
-    altitude_m: float = 10.0  # mission height above the common origin
-    climb_mps: float = 1.5
-    descent_mps: float = 1.0
-    end: str = "land"  # "land" | "hold"
-    lockstep: bool = False
-    engage_airborne: bool = False  # PIL: vehicles start airborne in OFFBOARD, engage at once
-    telemetry_timeout_s: float = 0.3
-    platform_timeout_s: float = 0.3
-    platform_period_s: float = 0.02
-    # feed rules (bridge.platform.FeedRules): implausible platform messages are dropped
-    platform_max_speed_mps: float = 40.0
-    platform_max_accel_mps2: float = 20.0
-    platform_future_tolerance_s: float = 0.2
-    link_tolerance_m: float = 0.5
-    geofence_m: float = 1000.0
-    ceiling_m: float = 120.0
-    r_terminal_m: float | None = None  # default: the scenario's landing radius
-    los_terminal_deg: float = 0.5
-    connect_timeout_s: float = 10.0
-    reanchor_m: float = 3.0
-    # track mode: the guidance closes its loop on the formation reference ("reference":
-    # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
-    track_feedback: str = "reference"
-    set_failsafe_hold: bool = False
-    check_params: bool = True
-    # track mode: formation keeping (reference closed on the measured formation, link
-    # feedback, drag feed-forward: guidance.formation); "off" = the open trajectory
-    # generator; "auto": on unless the vehicles are the project's emulator (exact estimates;
-    # with its rigid payload the link feedback would only add internal force)
-    keeper: str = "auto"
-    # share of the vehicles' lateral acceleration the mission may plan with
-    # (guidance.envelope.fit_limits); missions beyond it are derated
-    envelope_margin: float = 0.7
-    # correct each vehicle's local estimate by its raw GNSS fix (guidance.gnss); the fix's
-    # delay behind its time stamp (0 for PX4 SIH, ~EKF2_GPS_DELAY for a real receiver)
-    # "auto": on unless the vehicle is the project's emulator (it answers SIM_KDV; its
-    # estimate is its state)
-    gnss_correction: str = "auto"
-    gnss_delay_s: float = 0.0
-    # telemetry streams asked for: "all" (the vehicles' defaults, plus what the mission
-    # needs) or "minimal" (only what it needs: a telemetry radio, bridge.links.STREAMS)
-    streams: str = "all"
-    # setpoints (and LOCAL_POSITION_NED) per second per vehicle when below the guidance
-    # rate (a telemetry radio); None: one per cycle. Real time only: lockstep releases
-    # each world step with a setpoint.
-    setpoint_rate_hz: float | None = None
-    t_max_s: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.setpoint_mode not in sp.MODES:
-            raise ValueError(
-                f"setpoint_mode: must be one of {sp.MODES} (got {self.setpoint_mode!r})"
-            )
-        if self.track_feedback not in ("reference", "measured"):
-            raise ValueError(
-                f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
-            )
-        spr = self.setpoint_rate_hz
-        if spr is not None:
-            if not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
-                raise ValueError(
-                    f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
-                    f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
-                )
-            if self.lockstep:
-                raise ValueError(
-                    "setpoint_rate_hz (--setpoint-rate, --radio): lockstep needs a setpoint "
-                    "every world step; fly in real time (--realtime) for a lower rate"
-                )
-        if self.streams not in ("all", "minimal"):
-            raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
-        if self.end not in ("land", "hold"):
-            raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
-        for name in (
-            "rate_hz",
-            "altitude_m",
-            "climb_mps",
-            "descent_mps",
-            "telemetry_timeout_s",
-            "platform_timeout_s",
-            "platform_max_speed_mps",
-            "platform_max_accel_mps2",
-            "link_tolerance_m",
-            "geofence_m",
-            "ceiling_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}: must be finite and > 0 (got {v!r})")
-        if self.keeper not in ("auto", "on", "off"):
-            raise ValueError(f"keeper: must be 'auto', 'on' or 'off' (got {self.keeper!r})")
-        if self.gnss_correction not in ("auto", "on", "off"):
-            raise ValueError(
-                f"gnss_correction: must be 'auto', 'on' or 'off' (got {self.gnss_correction!r})"
-            )
-        m = self.envelope_margin
-        if not (math.isfinite(m) and 0.0 < m <= 1.0):
-            raise ValueError(f"envelope_margin: must be in (0, 1] (got {m!r})")
-        v = self.platform_future_tolerance_s
-        if not (math.isfinite(v) and v >= 0.0):
-            raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
-        r = self.r_terminal_m
-        if r is not None and not (math.isfinite(r) and r > 0.0):
-            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
-        if self.altitude_m >= self.ceiling_m:
-            raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.rate_hz
-
-    @property
-    def telemetry_rate_hz(self) -> float:
-        """LOCAL_POSITION_NED asked per vehicle: one per setpoint."""
-        return self.setpoint_rate_hz or self.rate_hz
-
-    @property
-    def feed_rules(self) -> FeedRules:
-        return FeedRules(
-            self.platform_max_speed_mps,
-            self.platform_max_accel_mps2,
-            self.platform_future_tolerance_s,
-        )
-
-    @property
-    def r_terminal(self) -> float:
-        return self.case.sim.r_land if self.r_terminal_m is None else self.r_terminal_m
 
 
 @dataclass
@@ -268,8 +142,8 @@ class Mission:
         self.links = (link_a, link_b)
         self.feed, self.out, self.rec, self.clock_pub = feed, out, recorder, clock_pub
         self._print = log
-        self.state = "CONNECT"
-        self.guidance = Guidance(self.case, cfg.dt)
+        self.machine = st.StateMachine(self._event)
+        self.cycle = GuidanceCycle(cfg)
         self.frame: CommonFrame | None = None
         self.stop = _Stop()
         self.events: list[dict[str, Any]] = []
@@ -280,21 +154,10 @@ class Mission:
         self.last_cycle_ms = -1
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
-        self.reference: FormationReference | None = None
-        self.keeper = FormationKeeper()
-        self._closed_ms = -1
-        self.envelope_fit: dict[str, Any] = {}
-        self.keeper_info: dict[str, float] = {}
-        self.gnss = {link.name: GnssCorrection() for link in (link_a, link_b)}
-        self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
-        self._keeper_on = cfg.keeper != "off"  # "auto" is settled in the preflight
-        # per cycle (track mode, keeper on): time, link error, A/B shifts, GNSS offsets,
-        # measured and commanded positions (keeper.npz)
-        self.keeper_rows: list[tuple[float, ...]] = []
         self.down_ref = 0.0
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
-        self.terminal_info: dict[str, Any] = {}
+        self.terminal_info: dict[str, Any] = self.cycle.info
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
         self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
@@ -302,15 +165,30 @@ class Mission:
         self.params_read: dict[str, float | None] = {}
         self.streams: dict[str, dict[str, str]] = {}
         self._last_pair_s = -math.inf
+        self._held_pair: tuple[Any, Any] | None = None
+        self._sampled: dict[str, Any] = {}  # lockstep radio: the sample in use per vehicle
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
+        # each vehicle's estimate corrected by its GNSS fixes (guidance.gnss); the envelope
+        # the mission was fitted into (guidance.envelope)
+        self.gnss = {link.name: GnssCorrection() for link in self.links}
+        self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        self.envelope_fit: dict[str, Any] = {}
         for link in self.links:
             link.on_message = self._telemetry
         feed.rules = cfg.feed_rules
         if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
             feed.sim_now_us = self.platform_now_us
+
+    @property
+    def state(self) -> str:
+        return self.machine.state
+
+    @property
+    def guidance(self) -> Guidance:
+        return self.cycle.guidance
 
     # ------------------------------------------------------------------ logging
 
@@ -333,9 +211,13 @@ class Mission:
         if self.rec is not None:
             self.rec.event(te, f"{self.state}: {text}", level)
 
-    def _goto(self, state: str, why: str) -> None:
-        old, self.state = self.state, state
-        self._event(f"{old} -> {state}: {why}")
+    def _goto(self, state: str, condition: str, why: str) -> None:
+        self.machine.goto(state, condition, why)
+
+    def _notes(self) -> None:
+        """Log what the pure cycle noted (re-anchors)."""
+        for text, level in self.cycle.drain():
+            self._event(text, level)
 
     # ------------------------------------------------------------------ clocks
 
@@ -402,7 +284,7 @@ class Mission:
             self._fly()
             delivered = bool(self.gate.get("delivered"))
             reason = "mission complete"
-        except _EndHold as exc:
+        except EndHold as exc:
             reason = str(exc)
             delivered = bool(self.gate.get("delivered"))
             self._hold(reason, fault=False)
@@ -458,9 +340,10 @@ class Mission:
                 f"{link.name}: origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m "
                 f"({link.origin_source})"
             )
-        assert self.a.origin is not None
+        assert self.a.origin is not None and self.b.origin is not None
         self.frame = CommonFrame(self.a.origin)
-        self._goto("PREFLIGHT", "both autopilots connected")
+        self.cycle.bind(self.frame, self.a.origin, self.b.origin)
+        self._goto(st.PREFLIGHT, "connected", "both autopilots connected")
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors).
@@ -481,15 +364,18 @@ class Mission:
         for link, t_s in zip(self.links, t_sample, strict=True):
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
-            pos = self.frame.from_local(link.origin, link.kin.pos)
+            kin = self._sample(link)
+            pos = self.frame.from_local(link.origin, kin.pos)
             if self.cfg.lockstep:
-                lag = max(now_ms - link.kin.t_boot_ms, 0) * 1e-3
+                lag = max(now_ms - kin.t_boot_ms, 0) * 1e-3
             else:
                 lag = max(newest - t_s, 0.0) if t_s is not None else 0.0
-            pos = pos + link.kin.vel * min(lag, self.cfg.telemetry_timeout_s)
+            pos = pos + kin.vel * min(lag, self.cfg.telemetry_timeout_s)
             corr = self.gnss[link.name]  # guidance.gnss: the estimate's wander removed
             out.append(corr.position(pos))
-            out.append(corr.velocity(link.kin.vel))
+            out.append(corr.velocity(kin.vel))
+        ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
+        self.cycle.offsets = ((ga.offset, ga.vel_offset), (gb.offset, gb.vel_offset))
         return out[0], out[1], out[2], out[3]
 
     def _update_gnss(self) -> None:
@@ -513,31 +399,37 @@ class Mission:
                 fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
                 corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
 
-    def _veh(self, link: AutopilotLink, pos: np.ndarray) -> np.ndarray:
+    def _veh(self, link: AutopilotLink, pos: Any) -> np.ndarray:
         """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
         p = np.array(pos, dtype=float)
         p[:2] += self.gnss[link.name].offset
         return p
 
-    def _veh_vel(self, link: AutopilotLink, vel: np.ndarray) -> np.ndarray:
-        v = np.array(vel, dtype=float)
-        v[:2] += self.gnss[link.name].vel_offset
-        return v
+    def _sample(self, link: AutopilotLink) -> Any:
+        """The LOCAL_POSITION_NED in use: the latest, or in lockstep with a setpoint rate
+        (an emulated radio) one per 1/rate s of vehicle time."""
+        kin = link.kin
+        assert kin is not None
+        rate = self.cfg.setpoint_rate_hz
+        if not self.cfg.lockstep or rate is None:
+            return kin
+        held = self._sampled.get(link.name)
+        if held is None or kin.t_boot_ms - held.t_boot_ms >= 1000.0 / rate - 0.5:
+            self._sampled[link.name] = held = kin
+        return held
 
     def _platform(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.frame is not None
-        st = self.feed.latest
-        if st is None:
+        latest = self.feed.latest
+        if latest is None:
             raise SafetyStop("platform: no state received" + self.feed.drop_note())
-        if not finite_state(st):
-            raise SafetyStop(f"platform: non-finite state (seq {st.seq})")
+        if not finite_state(latest):
+            raise SafetyStop(f"platform: non-finite state (seq {latest.seq})")
         fix = self.feed.fix(self.frame, self.platform_now_us())
         assert fix is not None
-        if fix.age_s > self.cfg.platform_timeout_s:
-            raise SafetyStop(
-                f"platform: state {fix.age_s:.3f} s old (timeout {self.cfg.platform_timeout_s} s)"
-                + self.feed.drop_note()
-            )
+        stale = safety.stale_platform(fix.age_s, self.cfg.platform_timeout_s)
+        if stale is not None:
+            raise SafetyStop(stale + self.feed.drop_note())
         return fix.pos, fix.vel, fix.acc
 
     def _preflight(self) -> None:
@@ -567,11 +459,7 @@ class Mission:
             self.feed.wait_for(self._platform_min_stamp(), 1.0)
         p_a, _, p_b, _ = self._positions()
         length = float(np.hypot(*(p_a[:2] - p_b[:2])))
-        if abs(length - case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"preflight: |A-B| = {length:.3f} m, L = {case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(safety.stretched_link(length, case.link.L, cfg.link_tolerance_m, "preflight"))
         p_p, _, _ = self._platform()
         self.deck_down = float(p_p[2])
         self._event(
@@ -580,7 +468,7 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
-        self._goto("ARM", "preflight passed")
+        self._goto(st.ARM, "preflight_passed", "preflight passed")
 
     def _drag(self, link: AutopilotLink) -> tuple[float, str]:
         """The vehicle's linear drag over mass (1/s) and where it came from.
@@ -593,7 +481,7 @@ class Mission:
                 self._gnss_on = False  # the emulator: its estimate is its state
                 self.gnss = {n: GnssCorrection() for n in self.gnss}
             if self.cfg.keeper == "auto":
-                self._keeper_on = False
+                self.cycle.keeper_on = False
             return float(kdv), "SIM_KDV"
         kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
         if kdv is not None:
@@ -605,8 +493,6 @@ class Mission:
 
     def _fit_envelope(self, caps: list[VehicleCapability]) -> None:
         """Derate the mission's v_max, a_max into what the vehicles can fly, or refuse."""
-        from dataclasses import replace
-
         case = self.case
         margin = self.cfg.envelope_margin if max(c.drag_per_s for c in caps) > 0.0 else 1.0
         fit = fit_limits(case.limits, caps, margin)
@@ -615,7 +501,8 @@ class Mission:
             self._event(f"envelope: {note}", "WARN")
         if fit.derated:
             self.case = replace(case, limits=fit.limits)
-            self.guidance = Guidance(self.case, self.cfg.dt)
+            self.cycle.case = self.case
+            self.cycle.guidance = Guidance(self.case, self.cfg.dt)
         env = self.case.envelope
         self._event(
             f"envelope: v_max {fit.limits.v_max:.3g} m/s, a_max {fit.limits.a_max:.3g} m/s^2 "
@@ -652,22 +539,7 @@ class Mission:
                 vals["MPC_TILTMAX_AIR"],
             )
             assert v_max is not None and a_hor is not None and tilt is not None
-            a_tilt = G * math.tan(math.radians(tilt))
-            if lim.v_max > v_max + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission speed limit {lim.v_max} m/s exceeds {link.name}'s "
-                    f"MPC_XY_VEL_MAX = {v_max:g} m/s"
-                )
-            if lim.a_max > a_hor + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds "
-                    f"{link.name}'s MPC_ACC_HOR_MAX = {a_hor:g} m/s^2"
-                )
-            if lim.a_max > a_tilt + 1e-6:
-                raise SafetyStop(
-                    f"preflight: mission acceleration limit {lim.a_max} m/s^2 exceeds what "
-                    f"{link.name}'s MPC_TILTMAX_AIR = {tilt:g} deg allows ({a_tilt:.2f} m/s^2)"
-                )
+            _raise(safety.vehicle_limits(link.name, lim.v_max, lim.a_max, v_max, a_hor, tilt))
             if self.cfg.set_failsafe_hold:
                 res = link.set_param("COM_OBL_RC_ACT", 5, integer=True, tick=self._stream)
                 if res is not Result.SUCCESS:
@@ -680,9 +552,9 @@ class Mission:
             self._event(f"{link.name}: linear drag {drag:g} /s ({source})")
             caps.append(VehicleCapability(tilt, drag, v_max, a_hor, name=link.name))
             if link is self.a:
-                self.keeper.drag_a = drag
+                self.cycle.keeper.drag_a = drag
             else:
-                self.keeper.drag_b = drag
+                self.cycle.keeper.drag_b = drag
             act = int(vals["COM_OBL_RC_ACT"] or 0)
             self._event(
                 f"{link.name}: on offboard link loss ({vals['COM_OF_LOSS_T']:g} s without "
@@ -705,9 +577,8 @@ class Mission:
             if down is not None:
                 target[2] = down
             target = self._veh(link, target)
-            return lambda: sp.position(
-                frame, link.origin, target, 0.0, self.gnss[link.name].vel_offset.copy()
-            )
+            v_off = self.gnss[link.name].vel_offset.copy()
+            return lambda: sp.position(frame, link.origin, target, 0.0, v_off)
 
         return make(self.a, p_a), make(self.b, p_b)
 
@@ -727,7 +598,7 @@ class Mission:
             res = link.arm(tick=self._stream)
             if res is not Result.SUCCESS:
                 raise SafetyStop(f"{link.name}: arming refused ({res.value})" + _why(link))
-        self._goto("TAKEOFF", "both armed")
+        self._goto(st.TAKEOFF, "armed", "both armed")
 
     def _engage_airborne(self) -> None:
         """PIL: the vehicles start airborne in the scenario's state; engage now."""
@@ -736,8 +607,7 @@ class Mission:
         for link in self.links:
             if link.mode != OFFBOARD or not link.armed:
                 raise SafetyStop(f"{link.name}: not airborne in OFFBOARD ({mode_name(link.mode)})")
-        self.state = "TAKEOFF"
-        self._goto("GUIDANCE", "airborne start")
+        self._goto(st.GUIDANCE, "airborne_start", "airborne start")
         self.t_engage_s = self.now_s()
 
     # ------------------------------------------------------------------ the loop
@@ -776,10 +646,10 @@ class Mission:
         self.standing = None
         next_t = time.monotonic()
         p_a, _, _, _ = self._positions()
-        if self.state == "TAKEOFF":
+        if self.state == st.TAKEOFF:
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
-        while self.state not in ("DONE",):
+        while self.state != st.DONE:
             next_t += cfg.dt
             jitter = self._wait_cycle(next_t)
             if not cfg.lockstep and jitter > 0.5:
@@ -800,60 +670,56 @@ class Mission:
             self._check_links()
             pa, va, pb, vb = self._positions()
             pp, vp, ap = self._platform()
+            m = Measured(pa, va, pb, vb, pp, vp, ap)
             self._check_geometry(pa, pb)
-            if self.state == "TAKEOFF":
+            if self.state == st.TAKEOFF:
                 self._takeoff_cycle(pa, pb, target_down, va, vb)
-            elif self.state in ("GUIDANCE", "TERMINAL"):
+            elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
-                self._guidance_cycle(pa, va, pb, vb, pp, vp, ap, target_down)
+                self._guided_cycle(m, target_down)
                 self.timing["compute_s"].append(time.perf_counter() - t0)
                 rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
                 self.timing["latency_s"].append(time.monotonic() - rx)
                 self.timing["jitter_s"].append(jitter)
-                if self.t_engage_s is not None and self.now_s() - self.t_engage_s > t_max:
-                    raise SafetyStop(f"time-out: not delivered within {t_max:g} s")
-            elif self.state == "LAND":
+                if self.t_engage_s is not None:
+                    _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
+            elif self.state == st.LAND:
                 self._land_cycle(pa, pb, pp, vp)
 
     def _check_links(self) -> None:
+        timeout = self.cfg.telemetry_timeout_s
         for link in self.links:
-            age = self.telemetry_age(link)
-            if age > self.cfg.telemetry_timeout_s:
-                raise SafetyStop(
-                    f"{link.name}: telemetry {age:.3f} s old "
-                    f"(timeout {self.cfg.telemetry_timeout_s} s)" + _why(link)
-                )
+            stale = safety.stale_telemetry(link.name, self.telemetry_age(link), timeout)
+            if stale is not None:
+                raise SafetyStop(stale + _why(link))
             assert link.kin is not None
-            if not (np.all(np.isfinite(link.kin.pos)) and np.all(np.isfinite(link.kin.vel))):
-                raise SafetyStop(f"{link.name}: non-finite telemetry")
-            if self.state in ("TAKEOFF", "GUIDANCE", "TERMINAL") and link.mode != OFFBOARD:
-                raise SafetyStop(f"{link.name}: left OFFBOARD (now {mode_name(link.mode)})")
+            _raise(safety.non_finite_telemetry(link.name, link.kin.pos, link.kin.vel))
+            if self.state in st.OFFBOARD_REQUIRED:
+                _raise(safety.left_offboard(link.name, link.mode == OFFBOARD, mode_name(link.mode)))
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
         length = float(np.hypot(*(pa[:2] - pb[:2])))
-        if abs(length - self.case.link.L) > cfg.link_tolerance_m:
-            raise SafetyStop(
-                f"link stretched: |A-B| = {length:.3f} m, L = {self.case.link.L} m "
-                f"(tolerance {cfg.link_tolerance_m} m)"
-            )
+        _raise(
+            safety.stretched_link(length, self.case.link.L, cfg.link_tolerance_m, "link stretched")
+        )
         for name, p in (("A", pa), ("B", pb)):
-            if float(np.hypot(p[0], p[1])) > cfg.geofence_m or -p[2] > cfg.ceiling_m:
-                raise SafetyStop(
-                    f"geofence: {name} at N {p[0]:.1f} E {p[1]:.1f} alt {-p[2]:.1f} m "
-                    f"(radius {cfg.geofence_m} m, ceiling {cfg.ceiling_m} m)"
-                )
+            _raise(safety.geofence(name, p, cfg.geofence_m, cfg.ceiling_m))
 
     def _send_pair(self, sp_a: Any, sp_b: Any) -> None:
         for link, s in ((self.a, sp_a), (self.b, sp_b)):  # every cycle, sent or not
             if not s.is_finite():
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
         rate = self.cfg.setpoint_rate_hz
-        if rate is not None:  # a radio: every cycle computed, a setpoint every 1/rate s
+        if rate is not None:  # a radio: every cycle computed, a new pair every 1/rate s
             now = self.now_s()
             if now - self._last_pair_s < 1.0 / rate - 0.5 * self.cfg.dt:
-                return
-            self._last_pair_s = now
+                if self.cfg.lockstep and self._held_pair is not None:
+                    sp_a, sp_b = self._held_pair  # the world steps on a setpoint: the held one
+                else:
+                    return
+            else:
+                self._last_pair_s, self._held_pair = now, (sp_a, sp_b)
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
@@ -873,322 +739,86 @@ class Mission:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
         v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        if self._keeper_on and cfg.setpoint_mode == "track":
-            # the formation kept from the ground up: a still reference at the take-off
-            # positions, closed and corrected as in guidance (guidance.formation)
-            xa, xb = ned_to_paper(pa), ned_to_paper(pb)
-            xva = ned_to_paper(va) if va is not None else np.zeros(2)
-            xvb = ned_to_paper(vb) if vb is not None else np.zeros(2)
-            if self.reference is None:
-                self.reference = FormationReference.from_uavs(
-                    ned_to_paper(ta), np.zeros(2), ned_to_paper(tb), np.zeros(2),
-                    self.case.link.L, self.case.link.sigma,
-                )  # fmt: skip
-            z = np.zeros(2)
-            self._command(xa, xva, xb, xvb, z, 0.0, z, z, self.down_ref, v_down)
+        if self.cycle.keeper_on and cfg.setpoint_mode == "track":
+            # the formation kept from the ground up (guidance.keeper)
+            f = Formation.measured(Measured(pa, va, pb, vb, pa, va, va), self.case.link.sigma)
+            self.cycle.t_now = self.now_s()
+            self._send_pair(*self.cycle.hold_formation(f, self.down_ref, v_down, self._cycle_dt))
         else:
+            ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
             self._send_pair(
                 sp.position(
-                    self.frame,
-                    self.a.origin,
-                    self._veh(self.a, [ta[0], ta[1], self.down_ref]),
-                    v_down,
-                    self.gnss[self.a.name].vel_offset,
+                    self.frame, self.a.origin, self._veh(self.a, [ta[0], ta[1], self.down_ref]),
+                    v_down, ga.vel_offset,
                 ),
                 sp.position(
-                    self.frame,
-                    self.b.origin,
-                    self._veh(self.b, [tb[0], tb[1], self.down_ref]),
-                    v_down,
-                    self.gnss[self.b.name].vel_offset,
+                    self.frame, self.b.origin, self._veh(self.b, [tb[0], tb[1], self.down_ref]),
+                    v_down, gb.vel_offset,
                 ),
-            )
+            )  # fmt: skip
         ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
         still = all(
             link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
             for link in self.links
         )
         if self.down_ref <= target_down and ok and still:
-            self._goto("GUIDANCE", f"both at {-target_down:.1f} m")
+            self._goto(st.GUIDANCE, "at_altitude", f"both at {-target_down:.1f} m")
             self.t_engage_s = self.now_s()
 
-    def _guidance_cycle(
-        self,
-        pa: np.ndarray,
-        va: np.ndarray,
-        pb: np.ndarray,
-        vb: np.ndarray,
-        pp: np.ndarray,
-        vp: np.ndarray,
-        ap: np.ndarray,
-        target_down: float,
-    ) -> None:
-        assert self.frame is not None and self.t_engage_s is not None
-        cfg, case = self.cfg, self.case
-        xa, xva, xb, xvb = ned_to_paper(pa), ned_to_paper(va), ned_to_paper(pb), ned_to_paper(vb)
-        xp, xvp = ned_to_paper(pp), ned_to_paper(vp)
-        p_u = (1.0 - case.link.sigma) * xa + case.link.sigma * xb
-        v_u = (1.0 - case.link.sigma) * xva + case.link.sigma * xvb
+    def _guided_cycle(self, m: Measured, target_down: float) -> None:
+        """GUIDANCE and TERMINAL: the pure cycle's setpoints sent, its records kept."""
+        assert self.t_engage_s is not None
+        cfg, case, cycle = self.cfg, self.case, self.cycle
         t = self.now_s() - self.t_engage_s
-        meas = (xa, xva, xb, xvb, p_u, v_u)
-        if cfg.setpoint_mode == "track" and cfg.track_feedback == "reference":
-            ref = self._reference(xa, xva, xb, xvb)
-            ra, rb = ref.uavs(np.zeros(2), 0.0)
-            xa, xva, xb, xvb = ra.pos, ra.vel, rb.pos, rb.vel
-            p_u, v_u = ref.p_u.copy(), ref.v_u.copy()
-        if self.state == "GUIDANCE":
-            r, theta, _r_dot, _theta_dot = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-            rho = float(wrap(theta - case.theta_d))
-            v_rel = float(np.hypot(*(xvp - v_u)))
-            if r < cfg.r_terminal:
-                self._deliver(t, meas, xp, xvp, {"r": r, "rho": rho, "v_rel": v_rel, "v_u": v_u})
-            else:
-                cmd = self.guidance.step(xa, xva, xb, xvb, xp, xvp)
-                d = cmd.decision
-                a_u = np.array([float(d.a_ux), float(d.a_uy)])
-                alpha = float(d.alpha)
-                self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
-                self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
-                self._record_rerun(
-                    t,
-                    pa,
-                    pb,
-                    pp,
-                    p_u,
-                    d.S1,
-                    d.S_los,
-                    d.S_xi,
-                    r,
-                    theta,
-                    d.rho,
-                    d.e_xi,
-                    a_u,
-                    cmd.a_a,
-                    cmd.a_b,
-                )
+        cycle.t_now = self.now_s()
+        f = Formation.measured(m, case.link.sigma)
+        g = cycle.guided(f)
+        self._notes()
+        if self.state == st.GUIDANCE:
+            eng = engagement(g, case.theta_d)
+            if eng.r >= cfg.r_terminal:
+                out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
+                self._notes()
+                for k, v in out.row.items():
+                    self.series.setdefault(k, []).append(v)
+                self._send_pair(*out.setpoints)
+                self._draw(t, out.drawn)
                 return
-        # TERMINAL: track the platform, descend onto it
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        e = np.array([math.cos(xi), math.sin(xi)])
-        length = float(np.hypot(*(xa - xb)))
-        dv = xva - xvb
-        omega = float(e[0] * dv[1] - e[1] * dv[0]) / max(length, 1e-9)
-        tc = terminal_command(self.guidance.plan, p_u, v_u, xi, omega, xp, xvp, ned_to_paper(ap))
-        deck = float(pp[2])
-        self.down_ref = min(deck + TOUCH_PRESS_M, self.down_ref + cfg.descent_mps * self._cycle_dt)
-        v_down = cfg.descent_mps if self.down_ref < deck + TOUCH_PRESS_M else 0.0
-        self._command(*meas[:4], tc.a_u, tc.alpha, tc.a_a, tc.a_b, self.down_ref, v_down)
-        r = float(np.hypot(*(xp - p_u)))
-        theta = math.atan2(xp[1] - p_u[1], xp[0] - p_u[0])
-        self._record_rerun(
-            t,
-            pa,
-            pb,
-            pp,
-            p_u,
-            math.nan,
-            math.nan,
-            tc.S_xi,
-            r,
-            theta,
-            math.nan,
-            tc.e_xi,
-            tc.a_u,
-            tc.a_a,
-            tc.a_b,
-        )
-        self.terminal_info["max_range_m"] = max(self.terminal_info.get("max_range_m", 0.0), r)
-        height = min(deck - float(pa[2]), deck - float(pb[2]))
+            # the terminal gate: judged once, then this same cycle flies the terminal phase
+            self.gate = judge_delivery(case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference)
+            self._goto(st.TERMINAL, "delivered", delivery_text(self.gate))
+            if cfg.end == "hold":
+                raise EndHold("delivered; holding as asked")
         on_ground = all(link.landed_state == ON_GROUND for link in self.links)
-        if on_ground or height < 0.02:
-            self.terminal_info.update(
-                touchdown_t_s=t,
-                touchdown_range_m=r,
-                touchdown_v_rel_mps=float(np.hypot(*(xvp - v_u))),
-                touchdown_link_error_deg=math.degrees(tc.e_xi),
-                touchdown_link_length_m=length,
+        out_t = terminal_step(cycle, t, m, f, g, self.down_ref, self._cycle_dt, on_ground)
+        self.down_ref = out_t.down_ref
+        self._notes()
+        self._send_pair(*out_t.setpoints)
+        self._draw(t, out_t.drawn)
+        if out_t.touchdown is not None:
+            self.terminal_info.update(out_t.touchdown)
+            judge_touchdown(self.gate, out_t.touchdown)
+            self._goto(
+                st.LAND,
+                "on_deck",
+                f"on the deck (range {out_t.r:.3f} m, height {out_t.height_m:.2f} m): disarming",
             )
-            ok = r < TOUCHDOWN_TOL_M
-            self.gate.setdefault("checks", {})["touchdown_range"] = ok
-            self.gate["delivered"] = bool(self.gate.get("delivered")) and ok
-            self._goto("LAND", f"on the deck (range {r:.3f} m, height {height:.2f} m): disarming")
             self._land_started = self.now_s()
-
-    def _deliver(
-        self,
-        t: float,
-        meas: tuple[np.ndarray, ...],
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        guid: dict[str, float],
-    ) -> None:
-        """The terminal gate: judge the delivery (measured states; LOS from the guidance)."""
-        case, cfg = self.case, self.cfg
-        xa, _xva, xb, _xvb, p_u, v_u = meas
-        r, theta, r_dot, _ = (float(x) for x in relative_state(*p_u, *v_u, *xp, *xvp))
-        v_rel = float(np.hypot(*(xvp - v_u)))
-        ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(xvp[1], xvp[0])
-        # landing angle of the guided formation (in track/reference mode the reference the
-        # vehicles track; at ~0.1 m/s a measured heading is the autopilot's tracking noise)
-        g_vu = guid["v_u"]
-        angle_err = math.degrees(float(wrap(math.atan2(g_vu[1], g_vu[0]) - ref_dir)))
-        heading_err = math.degrees(float(wrap(math.atan2(v_u[1], v_u[0]) - ref_dir)))
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        link_err = math.degrees(float(wrap(xi - case.link.xi_d)))
-        los_err = math.degrees(guid["rho"]) if case.kind == "stationary" else None
-        checks = {
-            "soft": v_rel < case.sim.soft_speed,
-            "landing_angle": abs(angle_err) < ANGLE_TOL_DEG,
-            "link": abs(link_err) < ANGLE_TOL_DEG,
-            "los": los_err is None or abs(los_err) < cfg.los_terminal_deg,
-        }
-        self.gate = {
-            "t_s": t,
-            "r_m": r,
-            "v_rel_mps": v_rel,
-            "touchdown_speed_mps": -r_dot,
-            "los_error_deg": los_err,
-            "los_error_measured_deg": math.degrees(float(wrap(theta - case.theta_d)))
-            if case.kind == "stationary"
-            else None,
-            "landing_angle_error_deg": angle_err,
-            "heading_error_measured_deg": heading_err,
-            "tracking_error_m": self.reference.tracking_error(xa, xb)
-            if self.reference is not None
-            else None,
-            "link_error_deg": link_err,
-            "guidance_r_m": guid["r"],
-            "checks": checks,
-            "delivered": all(checks.values()),
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        self._goto(
-            "TERMINAL",
-            f"delivered at t = {t:.2f} s: r = {r:.4f} m, v_rel = {v_rel:.3f} m/s, "
-            f"angle error {angle_err:.2f} deg, link error {link_err:.2f} deg"
-            + (f" (OUTSIDE tolerance: {', '.join(bad)})" if bad else ""),
-        )
-        if cfg.end == "hold":
-            raise _EndHold("delivered; holding as asked")
-
-    def _command(
-        self,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        a_u: np.ndarray,
-        alpha: float,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-        down: float,
-        v_down: float,
-    ) -> None:
-        assert self.frame is not None
-        f = self.frame
-        # the last word on limits before anything is sent: no UAV beyond a_max, U and the
-        # link inside their envelope (the guidance's speed limiter can ask more than a_max
-        # when a real vehicle's measured speed is already above the limit)
-        env, a_max = self.guidance.plan.envelope, self.case.limits.a_max
-        a_u, c_u = _clamp(a_u, env.a_u_max)
-        alpha_c = float(np.clip(alpha, -env.alpha_max, env.alpha_max))
-        a_a, c_a = _clamp(a_a, a_max)
-        a_b, c_b = _clamp(a_b, a_max)
-        if c_u or c_a or c_b or alpha_c != alpha:
-            self.terminal_info["clamped_cycles"] = self.terminal_info.get("clamped_cycles", 0) + 1
-        alpha = alpha_c
-        if self.cfg.setpoint_mode == "accel":
-            self._send_pair(
-                sp.accel_with_altitude(f, self.a.origin, a_a, down),
-                sp.accel_with_altitude(f, self.b.origin, a_b, down),
-            )
-            return
-        ref = self._reference(xa, xva, xb, xvb)
-        ref.advance(a_u, alpha, self._cycle_dt)
-        if self._keeper_on:
-            kept = self.keeper.setpoints(ref, a_u, alpha, xa, xva, xb, xvb, self._cycle_dt)
-            ra_raw, rb_raw = ref.uavs(a_u, alpha)
-            ra, rb = kept.a, kept.b
-            info = self.keeper_info
-            info["max_length_error_m"] = max(
-                info.get("max_length_error_m", 0.0), abs(kept.length_error)
-            )
-            info["max_link_error_m"] = max(
-                info.get("max_link_error_m", 0.0), float(np.hypot(*kept.link_error))
-            )
-            oa, ob = self.gnss[self.a.name], self.gnss[self.b.name]
-            row = (
-                self.now_s(),
-                *kept.link_error,
-                *(kept.a.pos - ra_raw.pos),
-                *(kept.b.pos - rb_raw.pos),
-                *oa.offset,
-                *ob.offset,
-                *oa.vel_offset,
-                *ob.vel_offset,
-                *xa,
-                *xb,
-                *kept.a.pos,
-                *kept.b.pos,
-            )
-            self.keeper_rows.append(tuple(float(x) for x in row))
-        else:
-            ra, rb = ref.uavs(a_u, alpha)
-        self._send_pair(
-            sp.track(
-                f,
-                self.a.origin,
-                self._veh(self.a, ra.pos),
-                self._veh_vel(self.a, ra.vel),
-                ra.acc,
-                down,
-                v_down,
-            ),
-            sp.track(
-                f,
-                self.b.origin,
-                self._veh(self.b, rb.pos),
-                self._veh_vel(self.b, rb.vel),
-                rb.acc,
-                down,
-                v_down,
-            ),
-        )
-
-    def _reference(
-        self, xa: np.ndarray, xva: np.ndarray, xb: np.ndarray, xvb: np.ndarray
-    ) -> FormationReference:
-        """The formation reference, anchored (again) at the measured UAVs when off."""
-        ref, case = self.reference, self.case
-        if ref is not None and self._keeper_on and self._closed_ms != self.last_cycle_ms:
-            # once per cycle: closed on the measured formation (guidance.formation)
-            self._closed_ms = self.last_cycle_ms
-            ref = self.reference = self.keeper.close(ref, xa, xva, xb, xvb, self._cycle_dt)
-        if ref is not None and ref.tracking_error(xa, xb) <= self.cfg.reanchor_m:
-            return ref
-        if ref is not None:
-            err = ref.tracking_error(xa, xb)
-            self.terminal_info["reanchors"] = self.terminal_info.get("reanchors", 0) + 1
-            self._event(f"track reference re-anchored (tracking error {err:.2f} m)", "WARN")
-        self.reference = FormationReference.from_uavs(
-            xa, xva, xb, xvb, case.link.L, case.link.sigma
-        )
-        return self.reference
 
     def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
         if all(not link.armed for link in self.links):
-            self._goto("DONE", "both disarmed on the deck")
+            self._goto(st.DONE, "disarmed", "both disarmed on the deck")
             return
         assert self.frame is not None
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = np.array([p[0], p[1], float(pp[2]) + TOUCH_PRESS_M])
+                target = self._veh(link, press_target(p, float(pp[2])))
                 # a descent-rate feed-forward too: PX4's land detector sees ground contact
                 # only while the vertical velocity setpoint asks a descent of at least
-                # 0.9 MPC_LAND_SPEED (0.7 m/s); without it PX4 stays "in air" and refuses
-                # the disarm (measured on PX4 SIH)
+                # 0.9 MPC_LAND_SPEED (0.63 m/s); pressed by a position alone PX4 stays "in
+                # air" and refuses the disarm (measured on PX4 SIH)
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, self._veh(link, target), LAND_PUSH_MPS),
+                    sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
                     link.last_t_boot_ms,
                 )
                 if self.now_ms() % 100 < 10:
@@ -1198,108 +828,9 @@ class Mission:
 
     # ------------------------------------------------------------------ recording
 
-    def _record_guidance(
-        self,
-        t: float,
-        xa: np.ndarray,
-        xva: np.ndarray,
-        xb: np.ndarray,
-        xvb: np.ndarray,
-        xp: np.ndarray,
-        xvp: np.ndarray,
-        p_u: np.ndarray,
-        v_u: np.ndarray,
-        d: Any,
-    ) -> None:
-        row = {
-            "t": t,
-            "x_u": p_u[0],
-            "y_u": p_u[1],
-            "vx_u": v_u[0],
-            "vy_u": v_u[1],
-            "x_a": xa[0],
-            "y_a": xa[1],
-            "vx_a": xva[0],
-            "vy_a": xva[1],
-            "x_b": xb[0],
-            "y_b": xb[1],
-            "vx_b": xvb[0],
-            "vy_b": xvb[1],
-            "x_p": xp[0],
-            "y_p": xp[1],
-            "vx_p": xvp[0],
-            "vy_p": xvp[1],
-            "link_m": float(np.hypot(*(xa - xb))),
-        }
-        xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
-        dv = xva - xvb
-        row["xi"] = xi
-        row["omega"] = (math.cos(xi) * dv[1] - math.sin(xi) * dv[0]) / max(row["link_m"], 1e-9)
-        for k in (
-            "r",
-            "theta",
-            "r_dot",
-            "theta_dot",
-            "rho",
-            "S1",
-            "S_los",
-            "S_xi",
-            "e_xi",
-            "a_ux",
-            "a_uy",
-            "a_ux_cmd",
-            "a_uy_cmd",
-            "alpha",
-            "lim_radial",
-            "lim_tangential",
-            "lim_speed",
-            "lim_alpha",
-            "lim_omega",
-        ):
-            row[k] = float(getattr(d, k))
-        row["a_ax"], row["a_ay"] = float(d.a_a[0]), float(d.a_a[1])
-        row["a_bx"], row["a_by"] = float(d.a_b[0]), float(d.a_b[1])
-        for k, v in row.items():
-            self.series.setdefault(k, []).append(float(v))
-
-    def _record_rerun(
-        self,
-        t: float,
-        pa: np.ndarray,
-        pb: np.ndarray,
-        pp: np.ndarray,
-        p_u: np.ndarray,
-        s1: float,
-        s_los: float,
-        s_xi: float,
-        r: float,
-        theta: float,
-        rho: float,
-        e_xi: float,
-        a_u: np.ndarray,
-        a_a: np.ndarray,
-        a_b: np.ndarray,
-    ) -> None:
-        if self.rec is None:
-            return
-        u3 = np.array([p_u[0], p_u[1], 0.5 * (pa[2] + pb[2])])
-        length = float(np.hypot(*(pa[:2] - pb[:2])))
-        self.rec.cycle(
-            t,
-            {"A": pa, "B": pb, "U": u3, "P": pp},
-            {
-                "S1": float(s1),
-                "S_los": float(s_los),
-                "S_xi": float(s_xi),
-                "r": r,
-                "theta_deg": math.degrees(theta),
-                "rho_deg": math.degrees(float(rho)),
-                "e_xi_deg": math.degrees(float(e_xi)),
-                "link_error_m": length - self.case.link.L,
-                "alt_m": -float(u3[2]),
-            },
-            {"a_U": a_u, "a_A": a_a, "a_B": a_b},
-        )
+    def _draw(self, t: float, drawn: Any) -> None:
+        if self.rec is not None:
+            self.rec.cycle(t, drawn.positions, drawn.scalars, drawn.vectors)
 
     # ------------------------------------------------------------------ hold and finish
 
@@ -1318,9 +849,9 @@ class Mission:
             "hold_sent_s": self.now_s(),
         }
         was = self.state
-        self._goto("HOLD", reason)
-        if not armed_before and was in ("CONNECT", "PREFLIGHT"):
-            self.state = "ABORTED"
+        self._goto(st.HOLD, "safety_trigger" if fault else "end_hold", reason)
+        if not armed_before and was in (st.CONNECT, st.PREFLIGHT):
+            self._goto(st.ABORTED, "fault", "nothing armed, nothing to hold")
             return
         self.standing = (sp.hold, sp.hold)
         confirmed = {link.name: False for link in self.links}
@@ -1351,7 +882,8 @@ class Mission:
             ),
             "WARN",
         )
-        self.state = "HOLD" if not fault else "ABORTED"
+        if fault:
+            self._goto(st.ABORTED, "fault", "held after a fault")
 
     def _finish(self, reason: str, delivered: bool) -> dict[str, Any]:
         from bridge.outputs import write_json, write_series
@@ -1386,9 +918,17 @@ class Mission:
                 "setpoint_rate_hz": self.cfg.setpoint_rate_hz,
                 "terminal": self.terminal_info,
                 "envelope_fit": self.envelope_fit,
-                "formation_keeper": {"on": self._keeper_on, **self.keeper_info}
+                "formation_keeper": {"on": self.cycle.keeper_on, **self.cycle.keeper_info}
                 if self.cfg.setpoint_mode == "track"
                 else None,
+                "gnss_correction": {
+                    link.name: {
+                        "on": self._gnss_on,
+                        "fixes": self.gnss[link.name].fixes,
+                        "outliers": self.gnss[link.name].outliers,
+                    }
+                    for link in self.links
+                },
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
@@ -1411,11 +951,17 @@ class Mission:
         write_json(self.out / "summary.json", summary)
         if series:
             write_series(self.out / "series.npz", series)
-        if self.keeper_rows:
-            np.save(self.out / "keeper.npy", np.asarray(self.keeper_rows))
+        if self.cycle.keeper_rows:
+            np.save(self.out / "keeper.npy", np.asarray(self.cycle.keeper_rows))
         if self.rec is not None:
             self.rec.close()
         return summary
+
+
+def _raise(reason: str | None) -> None:
+    """A safety trigger's verdict: raise SafetyStop with its reason, if it has one."""
+    if reason is not None:
+        raise SafetyStop(reason)
 
 
 def _why(link: AutopilotLink) -> str:
@@ -1428,19 +974,6 @@ def _why(link: AutopilotLink) -> str:
     if problem is None and refused == 0:
         return ""
     return f" [signing: {problem or ''}{'; ' if problem else ''}{refused} frame(s) refused: {c}]"
-
-
-class _EndHold(SafetyStop):
-    """Not a fault: the mission ends in Hold because the user asked."""
-
-
-def _clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
-    """`a` scaled into the norm `limit`; and whether it had to be."""
-    a = np.asarray(a, dtype=float)
-    n = float(np.hypot(a[0], a[1]))
-    if n <= limit:
-        return a, False
-    return a * (limit / n), True
 
 
 def _timing_stats(timing: dict[str, list[float]]) -> dict[str, Any]:

@@ -50,6 +50,9 @@ boot (sim) time within about one stream period.
 Speed factor: ``speed_factor=F`` runs SIH and PX4 F times faster than real time
 (PX4_SIM_SPEED_FACTOR; PX4 scales its link-loss timeouts too); truth timestamps are sim
 time. Whether a client's control loop keeps up at F is for the client to check.
+
+Over 500 lines because one PX4 SITL instance's life (placement, start, readiness, ground
+truth, stop) is one process contract with PX4's own scripts.
 """
 
 from __future__ import annotations
@@ -83,6 +86,10 @@ SIH_AIRFRAME = 10040  # sihsim_quadx
 MSG_HIL_STATE_QUATERNION = 115
 PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 READER_SYSID, READER_COMPID = 255, 191  # a GCS-like identity for the truth reader
+# The GCS link streams ~400 messages/s by default (ATTITUDE, GLOBAL_POSITION_INT, ... at
+# 50 Hz); the reader turns off what it does not use, so parsing costs little CPU.
+KEEP_ON_GCS = {"HEARTBEAT", "SYS_STATUS", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION",
+               "STATUSTEXT", "COMMAND_ACK"}  # fmt: skip
 
 
 def float32(x: float) -> float:
@@ -249,6 +256,7 @@ class TruthReader:
         self.status = [LinkStatus() for _ in self.ports]
         self.counts = [0] * len(self.ports)
         self._boot_ms = [0] * len(self.ports)
+        self._unwanted: list[set[int]] = [set() for _ in self.ports]  # ids seen since poke
         self._recorders: list[list[tuple[int, TruthSample]]] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -317,6 +325,14 @@ class TruthReader:
     def _poke(self, i: int) -> None:
         """Heartbeat (so PX4 latches onto us) and, until truth flows, the stream request."""
         self._send(i, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+        for msg_id in sorted(self._unwanted[i]):  # stop streams nobody here reads
+            self._send(
+                i,
+                mavlink.MAVLink_command_long_message(
+                    self.ports[i].sysid, 1, 511, 0, msg_id, -1, 0, 0, 0, 0, 0
+                ),
+            )
+        self._unwanted[i] = set()
         stale = self._latest[i] is None or time.monotonic() - self._latest[i].wall_s > 1.0
         if stale:
             interval_us = round(1e6 / self.rate_hz)
@@ -368,6 +384,8 @@ class TruthReader:
             return
         t = m.get_type()
         st = self.status[i]
+        if t not in KEEP_ON_GCS and t != "BAD_DATA":
+            self._unwanted[i].add(m.get_msgId())
         boot_ms = getattr(m, "time_boot_ms", None)
         if boot_ms is not None:
             self._boot_ms[i] = boot_ms
@@ -473,6 +491,12 @@ class Px4Sitl:
         return env
 
     def _start_one(self, n: int, home: Home) -> None:
+        for port in (Px4Ports(n).offboard_bind, Px4Ports(n).gcs_bind):
+            if not _udp_free(port):
+                raise RuntimeError(
+                    f"PX4 instance {n} seems to run already (UDP {port} in use): pick other "
+                    "instances (tests: TANDEM_PX4_INSTANCE_BASE)"
+                )
         if self.install.kind == "script":
             cmd = [str(self.install.root / "px4-sitl"), "start", str(n), "--home", home.arg()]
             for k, v in self.params.items():
@@ -609,6 +633,16 @@ class Px4Sitl:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5.0)
+
+
+def _udp_free(port: int) -> bool:
+    """Whether UDP `port` can be bound on 127.0.0.1 (PX4 binds its ports on all addresses)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind((HOST, port))
+        except OSError:
+            return False
+    return True
 
 
 def _fmt(v: float) -> str:

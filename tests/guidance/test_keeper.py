@@ -1,4 +1,4 @@
-"""guidance.formation: one formation reference for two uncoupled vehicles, kept closed.
+"""guidance.keeper: one formation reference for two uncoupled vehicles, kept closed.
 
 The closed-loop tests fly two point-mass vehicles, each behind a PX4-like cascaded
 position (P) / velocity (PI) controller with its tilt-limited acceleration, linear drag
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from guidance.allocation import uav_positions
-from guidance.formation import (
+from guidance.keeper import (
     FormationKeeper,
     KeeperGains,
     close_reference,
