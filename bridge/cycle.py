@@ -190,7 +190,7 @@ class GuidanceCycle:
         self.notes: list[tuple[str, str]] = []
         # formation keeping (guidance.keeper): on/off settled by the mission's preflight
         self.keeper = FormationKeeper()
-        self.keeper_on = cfg.keeper != "off"
+        self.keeper_on = cfg.keeper == "on"  # "auto": the mission's preflight decides
         self.keeper_info: dict[str, float] = {}
         self.keeper_rows: list[tuple[float, ...]] = []  # per track cycle (keeper.npy)
         # each vehicle's estimate offsets (position, velocity; guidance.gnss), set by the

@@ -175,6 +175,7 @@ class Mission:
         # the mission was fitted into (guidance.envelope)
         self.gnss = {link.name: GnssCorrection() for link in self.links}
         self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        self._emulator = False  # the vehicles answered SIM_KDV (the project's emulator)
         self.envelope_fit: dict[str, Any] = {}
         for link in self.links:
             link.on_message = self._telemetry
@@ -468,6 +469,9 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
+        # formation keeping (guidance.keeper): "auto" is on unless the vehicles are the
+        # project's emulator (exact estimates; its rigid payload would only feel the force)
+        self.cycle.keeper_on = cfg.keeper == "on" or (cfg.keeper == "auto" and not self._emulator)
         self._goto(st.ARM, "preflight_passed", "preflight passed")
 
     def _drag(self, link: AutopilotLink) -> tuple[float, str]:
@@ -480,8 +484,7 @@ class Mission:
             if self.cfg.gnss_correction == "auto":
                 self._gnss_on = False  # the emulator: its estimate is its state
                 self.gnss = {n: GnssCorrection() for n in self.gnss}
-            if self.cfg.keeper == "auto":
-                self.cycle.keeper_on = False
+            self._emulator = True
             return float(kdv), "SIM_KDV"
         kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
         if kdv is not None:
