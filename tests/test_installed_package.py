@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +19,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+SKIP = (".git", ".venv", "build", "dist", "runs", "*.egg-info", "__pycache__", ".*_cache",
+        ".hypothesis", "*.rrd", "*.npz")  # fmt: skip
 
 
 def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
@@ -32,15 +35,20 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
 def test_wheel_in_a_fresh_venv_runs_from_an_empty_directory(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["MPLBACKEND"] = "Agg"
+    # build from a copy of the tree: setuptools writes build/ and *.egg-info beside the sources
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*SKIP))
     wheels = tmp_path / "wheels"
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels),
-          str(ROOT)], tmp_path, env, 600)  # fmt: skip
+          str(src)], tmp_path, env, 600)  # fmt: skip
     (wheel,) = wheels.glob("tandem_lift-*.whl")
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", str(venv)], tmp_path, env, 300)
+    # no pip of its own: this environment's pip installs into it (`--python`), saving the
+    # bootstrap; the new venv still sees nothing but the standard library and the wheel's deps
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path, env, 300)
     py, tandem = venv / "bin" / "python", venv / "bin" / "tandem"
-    _run([str(py), "-m", "pip", "install", "--quiet", "--no-compile", "--disable-pip-version-check",
-          str(wheel)], tmp_path, env, 900)  # fmt: skip
+    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet", "--no-compile",
+          "--disable-pip-version-check", str(wheel)], tmp_path, env, 900)  # fmt: skip
     empty = tmp_path / "empty"
     empty.mkdir()
     # the installed code is the wheel's, not this tree
