@@ -1,6 +1,6 @@
 """The package stands on its own: a wheel installed into a fresh virtual environment
 outside the repository runs `tandem --version`, `tandem sim paper-stationary --no-figures`
-and `tandem demo` from an empty directory (shipped scenarios, no repository at hand).
+and `tandem demo --moving` (both missions) from an empty directory (shipped scenarios, no repository at hand).
 
 It builds the wheel from this tree, creates a venv in a temporary directory and installs the
 wheel with its dependencies through pip (which reuses its cache of already downloaded
@@ -65,8 +65,11 @@ def test_wheel_in_a_fresh_venv_runs_from_an_empty_directory(tmp_path: Path) -> N
     prov = json.loads((empty / "sim" / "thetaL-90" / "summary.json").read_text())["provenance"]
     assert prov["version"] == version.split()[1]
     assert prov["commit"] is None  # a wheel has no checkout
-    out = _run([str(tandem), "demo", "--out", "demo"], empty, env, 300)
+    out = _run([str(tandem), "demo", "--moving", "--out", "demo"], empty, env, 600)
     assert "ALL DELIVERED" in out
-    (summary,) = (empty / "demo").glob("*/summary.json")
-    assert json.loads(summary.read_text())["delivered"] is True
+    missions = {
+        p.parent.name: json.loads(p.read_text()) for p in (empty / "demo").glob("*/summary.json")
+    }
+    assert sorted(missions) == ["M1", "thetaL-90"]
+    assert all(m["delivered"] for m in missions.values())
     assert sorted(p.name for p in empty.iterdir()) == ["demo", "sim"]  # nothing else written
