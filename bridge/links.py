@@ -32,6 +32,10 @@ Each vehicle keeps its own signing (its own key and link id, installed on the sh
 encoder for each send) and checks its own frames. `discover` lists the autopilots heard
 and refuses a link where A's or B's id is missing or claimed by more than one autopilot.
 Bytes per message type, both directions, are counted in `traffic` (plain links too).
+
+Over 500 lines because one connection's verbs, telemetry parsing and parameter protocol
+share one socket, one parser and one signing state (MAVSDK's plugins over one connection
+core, here one class), and the shared connection routes frames to those links.
 """
 
 from __future__ import annotations
