@@ -1,6 +1,7 @@
 """The package stands on its own: a wheel installed into a fresh virtual environment
 outside the repository runs `tandem --version`, `tandem sim paper-stationary --no-figures`
-and `tandem demo --moving` (both missions) from an empty directory (shipped scenarios, no repository at hand).
+and `tandem demo --moving` (both missions) from an empty directory (shipped scenarios, no
+repository at hand).
 
 It builds the wheel from this tree, creates a venv in a temporary directory and installs the
 wheel with its dependencies through pip (which reuses its cache of already downloaded
