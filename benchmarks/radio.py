@@ -11,7 +11,8 @@ demo's capable-vehicle parameters, rigid payload) on one UDP link:
    per message type received and sent on the bridge's one connection, from both armed to
    the end (whole MAVLink frames, no UDP/IP headers), against a 57,600 baud radio (5,760
    bytes/s of 8N1 serial, both directions together: SiK radios share the air time);
-2. landing, lockstep (deterministic, whatever the machine's load): the whole mission; a
+2. landing, lockstep, in this process (as the tests fly; deterministic up to wall-clock
+   timeouts, so a starved helper process does not decide it): the whole mission; a
    lower setpoint rate is emulated there (the held pair re-sent each world step, a new
    one and a new measured state every 1/rate s). Delivered, time, final range, relative
    speed, landing-angle, LOS and link errors, touchdown range.
@@ -31,7 +32,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bridge.links import TrafficSnapshot
+from bridge.links import SharedLink, TrafficSnapshot
+from bridge.platform import PlatformFeed, SimClock, open_session
+from bridge.service import Mission
+from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.platform_sim import PlatformPublisher, Profile
+from sim_autopilot.scenario import config_from_case
 from tandem_cli.cli import build_parser
 from tandem_cli.cmd_demo import VEHICLE_PARAMS
 from tandem_cli.cmd_fly import fly, load_case, mission_config, open_links
@@ -89,6 +95,47 @@ def _flight(
     return oc, cfg, marks
 
 
+def _landing(case_name: str, setting: str, out: Path, extra: list[str]) -> tuple[Any, Any]:
+    """The lockstep flight in this process (emulator and platform publisher as threads, as
+    the tests fly): on a loaded machine a starved helper process must not decide it."""
+    scenario = SCENARIOS[case_name]
+    args = build_parser().parse_args(["demo", "--one-link", *SETTINGS[setting], *extra])
+    case = load_case(scenario, case_name, args.law)
+    cfg = mission_config(args, case, lockstep=True)
+    out.mkdir(parents=True, exist_ok=True)
+    port, zp = free_port(), free_port(socket.SOCK_STREAM)
+    params = {k: float(v) for k, v in (p.split("=") for p in VEHICLE_PARAMS)}
+    base = EmulatorConfig(
+        vehicles=tuple(
+            VehicleConfig(response="px4", params=params, bind_port=0,
+                          start_ned=(0.0, case.link.L * i, 0.0))
+            for i in range(2)
+        ),
+        coupling="rigid", lockstep=True, lockstep_timeout_s=5.0,
+        one_link_bind_port=0, one_link_target_port=port,
+    )  # fmt: skip
+    emu_cfg = config_from_case(case, base, altitude_m=args.altitude)
+    shared = SharedLink(f"udpin:127.0.0.1:{port}")
+    links = (shared.vehicle("A", 1), shared.vehicle("B", 2))
+    bridge_session = open_session([f"tcp/127.0.0.1:{zp}"], [])
+    pub_session = open_session([], [f"tcp/127.0.0.1:{zp}"])
+    _pub = PlatformPublisher(
+        pub_session, Profile.from_case(case), "tandem/platform/state", 50.0, "tandem/clock"
+    )
+    feed = PlatformFeed(bridge_session)
+    emu = Emulator(emu_cfg).start()
+    try:
+        oc = Mission(cfg, *links, feed, out, None, SimClock(bridge_session), log=lambda s: None)
+        outcome = oc.run()
+    finally:
+        emu.stop()
+        feed.close()
+        pub_session.close()
+        bridge_session.close()
+        shared.close()
+    return outcome, cfg
+
+
 def fly_one(
     case_name: str, setting: str, root: Path, traffic_s: float, law: str | None
 ) -> dict[str, Any]:
@@ -101,7 +148,7 @@ def fly_one(
     traffic = marks["start"].rates_to(marks["end"]) if len(marks) == 2 else None
     if traffic is not None:
         traffic["radio_fraction"] = traffic["total_bytes_per_s"] / RADIO_BYTES_PER_S
-    oc, cfg, _ = _flight(case_name, setting, root / f"{case_name}-{setting}", True, extra)
+    oc, cfg = _landing(case_name, setting, root / f"{case_name}-{setting}", extra)
     s = oc.summary
     return {
         "case": case_name,
