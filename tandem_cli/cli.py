@@ -2,6 +2,10 @@
 
 Each module named in `COMMAND_MODULES` exposes `register(subparsers)`, which adds
 its sub-command(s) with `set_defaults(func=...)`; `func(args) -> int` is the exit code.
+`COMMANDS` names the module of each sub-command, so `tandem NAME ...` imports only that
+module: building every sub-command imports matplotlib, Rerun and MAVSDK, seconds of
+start-up that `tandem demo` paid again for each helper process it starts (a test keeps
+the table equal to what the modules register).
 """
 
 from __future__ import annotations
@@ -25,9 +29,22 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tandem_cli.cmd_scenarios",
 )
 
+COMMANDS: dict[str, str] = {
+    "sim": "tandem_cli.cmd_sim",
+    "emulate": "sim_autopilot.cli",
+    "montecarlo": "tandem_cli.cmd_montecarlo",
+    "compare": "tandem_cli.cmd_montecarlo",
+    "fly": "tandem_cli.cmd_fly",
+    "platform": "tandem_cli.cmd_platform",
+    "demo": "tandem_cli.cmd_demo",
+    "pil": "tandem_cli.cmd_pil",
+    "netem": "tandem_cli.cmd_netem",
+    "scenarios": "tandem_cli.cmd_scenarios",
+}
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every registered sub-command."""
+
+def build_parser(modules: tuple[str, ...] = COMMAND_MODULES) -> argparse.ArgumentParser:
+    """The argument parser with the sub-commands of `modules` (default: all of them)."""
     parser = ArgumentParser(
         prog="tandem",
         description="tandem-lift: equivalent-agent guidance of two UAVs carrying one payload.",
@@ -36,14 +53,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--version", action="version", version=version_line(), help="print the version and exit"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `tandem` console script."""
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    module = COMMANDS.get(words[0]) if words else None
+    parser = build_parser((module,) if module else COMMAND_MODULES)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -277,3 +277,19 @@ def test_the_scenario_base_is_valid(tmp_path: Path) -> None:
     from guidance.scenarios import parse_scenario
 
     assert parse_scenario(SCENARIO).case("c").name == "c"
+
+
+def test_command_table_names_every_registered_command() -> None:
+    """`tandem NAME` imports only COMMANDS[NAME]: the table must match the registrations."""
+    import argparse
+
+    from tandem_cli import cli
+
+    def names(parser: argparse.ArgumentParser) -> list[str]:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return list(sub.choices)
+
+    assert sorted(names(cli.build_parser())) == sorted(cli.COMMANDS)
+    assert set(cli.COMMANDS.values()) == set(cli.COMMAND_MODULES)
+    for command, module in cli.COMMANDS.items():
+        assert command in names(cli.build_parser((module,))), (command, module)
