@@ -58,6 +58,7 @@ FLIGHT_SW_VERSION = (1 << 24) | (16 << 16) | (0 << 8) | 255  # 1.16.0 official
 FORCE_MAGIC = 21196
 SENSORS = 0x3FFFFFFF & ~0  # gyro, accel, mag, baro, gps, ... all present
 PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
+DATAGRAM_MAX = 1400  # bytes of frames per UDP datagram (under a 1500-byte Ethernet MTU)
 
 
 def _i32(x: float) -> int:
@@ -119,11 +120,18 @@ class Endpoint:
         self.rejected = 0
         self.pending_acks: list[tuple[int, int, int, int]] = []
         self.sp_reject_reasons: dict[str, int] = {}
+        self._batch: list[bytes] | None = None
 
     # -- transport -------------------------------------------------------------------
     def transmit(self, buf: bytes) -> None:
         if self.muted:
             return
+        if self._batch is not None:  # inside after_step: one datagram per step (below)
+            self._batch.append(buf)
+            return
+        self._sendto(buf)
+
+    def _sendto(self, buf: bytes) -> None:
         addrs = [self.target] if self.target is not None else []
         if self.peer is not None and self.peer != self.target:
             addrs.append(self.peer)
@@ -412,7 +420,26 @@ class Endpoint:
         self.publish(MSG.MAVLINK_MSG_ID_HEARTBEAT, t_us)
 
     def after_step(self, t_us: int) -> None:
-        """Send what is due at sim time t_us (and LOCAL_POSITION_NED every step in lockstep)."""
+        """Send what is due at sim time t_us (and LOCAL_POSITION_NED every step in lockstep).
+
+        As PX4's MAVLink module does, the frames of one iteration leave together, packed
+        into datagrams of at most `DATAGRAM_MAX` bytes: one send per step, not per frame.
+        """
+        self._batch = []
+        try:
+            self._due(t_us)
+        finally:
+            batch, self._batch = self._batch, None
+            chunk = b""
+            for buf in batch:
+                if chunk and len(chunk) + len(buf) > DATAGRAM_MAX:
+                    self._sendto(chunk)
+                    chunk = b""
+                chunk += buf
+            if chunk:
+                self._sendto(chunk)
+
+    def _due(self, t_us: int) -> None:
         for command, result, sysid, compid in self.pending_acks:
             self.send(self.mav.command_ack_encode(command, result, 0, 0, sysid, compid))
         self.pending_acks.clear()
