@@ -1,0 +1,213 @@
+"""Whole-stack figures: lockstep speed, real-time latency, PX4 SIH's own speed.
+
+* lockstep: `tandem demo` (emulator + platform + bridge, two vehicles, 100 Hz, recording
+  on), each mission: mission (sim) time over the wall time of the flight loop (from
+  summary.json `timing.loop`) and over the whole command's wall time (process start-ups
+  included), with the per-stage cycle timers;
+* real time: `tandem pil --realtime --law smooth`: telemetry-to-setpoint latency and cycle
+  jitter percentiles (summary.json `timing`);
+* PX4 SIH: two PX4 SITL instances (6 and 7: other work on this machine uses the low ones)
+  at rest at increasing `--speed-factor`: sim seconds per wall second from their ground
+  truth; the best stable factor is the highest whose measured speed is within 10 % of it.
+  Skipped, saying so, where the PX4 build is absent (TANDEM_PX4_SITL, else
+  ../shared/px4-sitl beside the repository).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+TANDEM = [sys.executable, "-m", "tandem_cli.cli"]
+PX4_INSTANCES = (6, 7)
+PX4_FACTORS = (4.0, 8.0, 12.0, 16.0)
+PX4_MEASURE_S = 4.0  # wall seconds per factor, after ready
+STABLE = 0.9  # measured / requested speed to call a factor stable
+
+
+def _run(argv: list[str], timeout: float) -> tuple[int, float, str]:
+    t0 = time.monotonic()
+    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return p.returncode, time.monotonic() - t0, p.stdout[-2000:] + p.stderr[-2000:]
+
+
+def _summary(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def _ms(stats: dict[str, Any] | None) -> dict[str, float] | None:
+    if not stats:
+        return None
+    return {k: v * 1e3 for k, v in stats.items() if k in ("mean", "p50", "p99", "max")}
+
+
+def lockstep(moving: bool = True) -> dict[str, Any]:
+    """`tandem demo [--moving]` in lockstep: speed of each mission's flight loop."""
+    with tempfile.TemporaryDirectory(prefix="tandem-bench-") as tmp:
+        argv = [*TANDEM, "demo", "--out", str(Path(tmp) / "demo"), "--no-rrd"]
+        argv += ["--moving"] if moving else []
+        code, wall, tail = _run(argv, 900)
+        out: dict[str, Any] = {"command_wall_s": wall, "delivered": code == 0}
+        if code != 0:
+            out["tail"] = tail
+        missions = {}
+        for case in ("thetaL-90", "M1"):
+            s = _summary(Path(tmp) / "demo" / case / "summary.json")
+            if not s:
+                continue
+            t = s.get("timing", {})
+            loop = t.get("loop", {})
+            missions[case] = {
+                "delivered": s.get("delivered"),
+                "loop": loop,
+                "stages_ms": {k: _ms(v) for k, v in t.get("stages", {}).items()},
+                "compute_ms": _ms(t.get("compute_s")),
+            }
+        out["missions"] = missions
+        sim = sum(m["loop"].get("sim_s", 0.0) for m in missions.values())
+        loop_wall = sum(m["loop"].get("wall_s", 0.0) for m in missions.values())
+        out["sim_s"] = sim
+        out["loop_speed_x"] = sim / loop_wall if loop_wall > 0 else None
+        out["command_speed_x"] = sim / wall if sim > 0 else None
+        return out
+
+
+def realtime() -> dict[str, Any]:
+    """`tandem pil --realtime --law smooth`: latency and jitter percentiles (ms)."""
+    with tempfile.TemporaryDirectory(prefix="tandem-bench-") as tmp:
+        argv = [*TANDEM, "pil", "--realtime", "--law", "smooth", "--no-figure", "--no-rrd",
+                "--out", str(Path(tmp) / "pil"),
+                "--vehicle-param", "MPC_TILTMAX_AIR=70",
+                "--vehicle-param", "COM_OF_LOSS_T=5"]  # fmt: skip
+        code, wall, tail = _run(argv, 600)
+        s = _summary(Path(tmp) / "pil" / "summary.json")
+        t = s.get("timing", {})
+        out = {
+            "wall_s": wall,
+            "delivered": s.get("delivered"),
+            "reason": s.get("reason"),
+            "telemetry_to_setpoint_ms": _ms(t.get("latency_s")),
+            "cycle_jitter_ms": _ms(t.get("jitter_s")),
+            "compute_ms": _ms(t.get("compute_s")),
+            "trigger": t.get("trigger"),
+        }
+        if not t:
+            out["tail"] = tail
+        return out
+
+
+def px4_root() -> Path | None:
+    env = os.environ.get("TANDEM_PX4_SITL")
+    p = Path(env) if env else ROOT.parent / "shared" / "px4-sitl"
+    return p if (p / "px4-sitl").exists() else None
+
+
+def px4_sih_speed() -> dict[str, Any]:
+    """Sim seconds per wall second of two PX4 SIH instances at rest, per speed factor."""
+    root = px4_root()
+    if root is None:
+        return {"skipped": "no PX4 SITL build (TANDEM_PX4_SITL or ../shared/px4-sitl)"}
+    from sim_autopilot.geo import DEFAULT_ORIGIN
+    from sim_autopilot.px4_sitl import Px4Sitl, place_formation
+
+    homes = place_formation(DEFAULT_ORIGIN, [(0.0, 0.0), (0.0, 2.0)])
+    rows: dict[str, Any] = {}
+    best = None
+    for f in PX4_FACTORS:
+        with tempfile.TemporaryDirectory(prefix="tandem-px4-") as tmp:
+            try:
+                with Px4Sitl(root, homes, instances=PX4_INSTANCES, speed_factor=f,
+                             run_root=tmp) as sitl:  # fmt: skip
+                    sitl.wait_ready(timeout_s=90.0)
+                    a0 = [sitl.truth.latest(i) for i in range(2)]
+                    w0 = time.monotonic()
+                    time.sleep(PX4_MEASURE_S)
+                    a1 = [sitl.truth.latest(i) for i in range(2)]
+                    w1 = time.monotonic()
+            except (TimeoutError, RuntimeError, OSError) as exc:
+                rows[str(f)] = {"error": str(exc)[:300]}
+                break
+        speeds = [(b.t_s - a.t_s) / (w1 - w0) for a, b in zip(a0, a1, strict=True)]
+        speed = min(speeds)
+        stable = speed >= STABLE * f
+        rows[str(f)] = {"speed_x": speed, "per_instance": speeds, "stable": stable}
+        if stable:
+            best = {"factor": f, "speed_x": speed}
+        else:
+            break  # a higher factor will not keep up either
+    return {"instances": list(PX4_INSTANCES), "factors": rows, "best_stable": best}
+
+
+def bench(px4: bool = True, moving: bool = True) -> dict[str, Any]:
+    out: dict[str, Any] = {"lockstep": lockstep(moving)}
+    out["realtime"] = realtime()
+    out["px4_sih"] = px4_sih_speed() if px4 else {"skipped": "--no-px4"}
+    return out
+
+
+def table(r: dict[str, Any]) -> list[str]:
+    lines = []
+    ls = r["lockstep"]
+    for case, m in ls["missions"].items():
+        loop = m["loop"]
+        lines.append(
+            f"lockstep {case:9s}: {loop.get('sim_s', 0):5.1f} s mission in "
+            f"{loop.get('wall_s', 0):5.1f} s of flight loop = {loop.get('speed_x', 0):5.1f}x "
+            f"real time ({m['delivered'] and 'delivered' or 'NOT delivered'})"
+        )
+        stages = " ".join(
+            f"{k} {v['mean']:.3f}" for k, v in (m.get("stages_ms") or {}).items() if v
+        )
+        if stages:
+            lines.append(f"  per-cycle stages, mean ms: {stages}")
+    if ls.get("loop_speed_x"):
+        lines.append(
+            f"lockstep both missions: flight loops {ls['loop_speed_x']:.1f}x real time; whole "
+            f"command {ls['command_wall_s']:.1f} s wall = {ls['command_speed_x']:.1f}x"
+        )
+    rt = r["realtime"]
+    lat, jit = rt.get("telemetry_to_setpoint_ms"), rt.get("cycle_jitter_ms")
+    if lat and jit:
+        lines.append(
+            f"real time (pil --realtime --law smooth): telemetry->setpoint p50 {lat['p50']:.2f}"
+            f" p99 {lat['p99']:.2f} max {lat['max']:.2f} ms; jitter p50 {jit['p50']:.2f} p99 "
+            f"{jit['p99']:.2f} ms ({rt.get('trigger') or 'tick'})"
+        )
+    else:
+        lines.append(f"real time: no timing ({rt.get('reason')})")
+    px = r["px4_sih"]
+    if "skipped" in px:
+        lines.append(f"PX4 SIH: skipped: {px['skipped']}")
+    else:
+        for f, row in px["factors"].items():
+            if "error" in row:
+                lines.append(f"PX4 SIH --speed-factor {f}: {row['error']}")
+            else:
+                lines.append(
+                    f"PX4 SIH --speed-factor {f}: {row['speed_x']:.1f}x "
+                    f"({'stable' if row['stable'] else 'NOT stable'})"
+                )
+        b = px.get("best_stable")
+        if b and ls.get("loop_speed_x"):
+            lines.append(
+                f"target lockstep >= 30x and >= 3x PX4's best stable ({b['speed_x']:.1f}x at "
+                f"factor {b['factor']:g}): {ls['loop_speed_x']:.1f}x = "
+                f"{ls['loop_speed_x'] / b['speed_x']:.2f}x PX4"
+            )
+    return lines
+
+
+if __name__ == "__main__":
+    res = bench(px4="--no-px4" not in sys.argv, moving="--stationary" not in sys.argv)
+    print("\n".join(table(res)))
+    print(json.dumps(res, indent=1, default=str)[:4000])
