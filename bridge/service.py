@@ -53,6 +53,7 @@ from bridge.links import (
     mode_name,
     wait_readable,
 )
+from bridge.loop_timing import LoopClock, StageTimer
 from bridge.platform import FeedRules, PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from guidance.controller import Guidance
@@ -121,6 +122,10 @@ class MissionConfig:
     # each world step with a setpoint.
     setpoint_rate_hz: float | None = None
     t_max_s: float | None = None
+    # real time: a cycle starts when the newest positions of both vehicles have arrived
+    # ("telemetry"; rate-capped at twice rate_hz, the tick one period late as fallback) or
+    # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
+    trigger: str = "telemetry"
 
     def __post_init__(self) -> None:
         if self.setpoint_mode not in sp.MODES:
@@ -145,6 +150,8 @@ class MissionConfig:
                 )
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (
@@ -222,6 +229,11 @@ class _Stop:
             signal.signal(s, h)
 
 
+TRIGGERS = ("telemetry", "tick")
+RATE_CAP = 0.5  # event-driven: no cycle sooner than this many periods after the last
+DEADLINE = 1.5  # event-driven: the tick fallback, this many periods after the last cycle
+
+
 class Mission:
     """One mission with two autopilots and one platform feed."""
 
@@ -248,6 +260,12 @@ class Mission:
         self.events: list[dict[str, Any]] = []
         self.series: dict[str, list[float]] = {}
         self.timing: dict[str, list[float]] = {"compute_s": [], "latency_s": [], "jitter_s": []}
+        self.stages = StageTimer()
+        self.loop = LoopClock()
+        self.triggers = dict.fromkeys(TRIGGERS, 0)
+        self._used_ms: dict[str, int] = {}  # t_boot_ms of each vehicle's sample last used
+        self._last_cycle_wall: float | None = None
+        self._clock_sent_us, self._engage_sent = -1, -1
         self.safety: dict[str, Any] = {}
         self.t_engage_s: float | None = None
         self.last_cycle_ms = -1
@@ -259,7 +277,9 @@ class Mission:
         self.gate: dict[str, Any] = {}
         self.terminal_info: dict[str, Any] = {}
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
-        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+        # flushed at the end of every cycle and wait tick: whole lines on disk at a crash,
+        # one write per cycle instead of one per message
+        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1 << 20)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
@@ -331,6 +351,7 @@ class Mission:
         for link in self.links:
             link.poll()
             link.send_heartbeat()
+        self._tlog.flush()
         if self.standing is None:
             return
         now = time.monotonic()
@@ -339,10 +360,21 @@ class Mission:
             return
         self._last_stream = now
         self.last_cycle_ms = self.now_ms()
-        if self.clock_pub is not None:
-            self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+        self._publish_clock(self.platform_now_us())
         for link, build in zip(self.links, self.standing, strict=True):
             link.send_setpoint(build(), link.last_t_boot_ms)
+
+    def _publish_clock(self, now_us: int, force: bool = False) -> None:
+        """The mission clock to the platform publisher: forward only (it may run one step
+        ahead, see `_fly`; the platform's future tolerance covers that)."""
+        engage = self._engage_us()
+        if self.clock_pub is None:
+            return
+        if not force and now_us <= self._clock_sent_us and engage == self._engage_sent:
+            return
+        now_us = max(now_us, self._clock_sent_us)
+        self.clock_pub.publish(now_us, engage)
+        self._clock_sent_us, self._engage_sent = now_us, engage
 
     def _engage_us(self) -> int:
         if self.t_engage_s is None or not self.cfg.lockstep:
@@ -480,8 +512,8 @@ class Mission:
         while any(link.kin is None for link in self.links) or self.feed.latest is None:
             self._check_signal()
             self._stream(force=True)
-            if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+            if self.clock_pub is not None:  # again and again: the publisher may join late
+                self._publish_clock(self.platform_now_us(), force=True)
             if time.monotonic() > wait_until:
                 missing = [link.name for link in self.links if link.kin is None]
                 if self.feed.latest is None:
@@ -629,13 +661,35 @@ class Mission:
                     break
                 wait_readable(list(self.links), 0.005)
             return 0.0
+        event = self._event_driven()
+        earliest = (self._last_cycle_wall or 0.0) + RATE_CAP * self.cfg.dt
         while True:
             for link in self.links:
                 link.poll()
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
+            if event and now >= earliest and self._fresh_pair():
+                self.triggers["telemetry"] += 1
+                return 0.0
             if left <= 0.0:
+                self.triggers["tick"] += 1
                 return -left
+            if event:  # until data comes (or the rate cap lifts), at the latest the tick
+                until = earliest - now if self._fresh_pair() else left
+                wait_readable(list(self.links), max(0.0, min(left, until)))
+                continue
             wait_readable(list(self.links), min(left, 0.002) if left < 0.003 else left - 0.002)
+
+    def _event_driven(self) -> bool:
+        cfg = self.cfg
+        return cfg.trigger == "telemetry" and not cfg.lockstep and cfg.setpoint_rate_hz is None
+
+    def _fresh_pair(self) -> bool:
+        """Both vehicles have a position sample newer than the one the last cycle used."""
+        for link in self.links:
+            if link.kin is None or link.kin.t_boot_ms <= self._used_ms.get(link.name, -1):
+                return False
+        return True
 
     def _fly(self) -> None:
         cfg = self.cfg
@@ -646,12 +700,27 @@ class Mission:
         if self.state == "TAKEOFF":
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
+        event = self._event_driven()
+        timer = self.stages
         while self.state not in ("DONE",):
-            next_t += cfg.dt
+            if event and self._last_cycle_wall is not None:
+                next_t = self._last_cycle_wall + DEADLINE * cfg.dt
+            else:
+                next_t += cfg.dt
+            timer.start()
             jitter = self._wait_cycle(next_t)
+            timer.lap("telemetry_wait")
             if not cfg.lockstep and jitter > 0.5:
                 next_t = time.monotonic()
             t_cycle_wall = time.monotonic()
+            if event:  # the loop's own regularity: |period - dt|
+                last = self._last_cycle_wall
+                jitter = abs(t_cycle_wall - last - cfg.dt) if last is not None else 0.0
+            self._last_cycle_wall = t_cycle_wall
+            self._used_ms = {
+                link.name: link.kin.t_boot_ms for link in self.links if link.kin is not None
+            }
+            self.loop.cycle(self.now_s())
             if cfg.lockstep and self.last_cycle_ms >= 0:
                 # steps this cycle covers: over a lossy or jittery link samples come in
                 # bunches; the reference and the profiles advance by the time that passed
@@ -661,13 +730,15 @@ class Mission:
             for link in self.links:
                 link.send_heartbeat(t_cycle_wall)
             if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+                self._publish_clock(self.platform_now_us())
                 self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
+            timer.lap("platform_wait")
             self._check_signal()
             self._check_links()
             pa, va, pb, vb = self._positions()
             pp, vp, ap = self._platform()
             self._check_geometry(pa, pb)
+            timer.lap("state")
             if self.state == "TAKEOFF":
                 self._takeoff_cycle(pa, pb, target_down)
             elif self.state in ("GUIDANCE", "TERMINAL"):
@@ -681,6 +752,11 @@ class Mission:
                     raise SafetyStop(f"time-out: not delivered within {t_max:g} s")
             elif self.state == "LAND":
                 self._land_cycle(pa, pb, pp, vp)
+            self._tlog.flush()
+            timer.lap("telemetry_log")
+            if cfg.lockstep:  # the next step's clock now: its platform state comes back
+                # while the emulator steps, not after (one round trip per cycle saved)
+                self._publish_clock(self.platform_now_us() + round(cfg.dt * 1e6))
 
     def _check_links(self) -> None:
         for link in self.links:
@@ -777,12 +853,16 @@ class Mission:
             if r < cfg.r_terminal:
                 self._deliver(t, meas, xp, xvp, {"r": r, "rho": rho, "v_rel": v_rel, "v_u": v_u})
             else:
+                self.stages.lap("state")
                 cmd = self.guidance.step(xa, xva, xb, xvb, xp, xvp)
                 d = cmd.decision
                 a_u = np.array([float(d.a_ux), float(d.a_uy)])
                 alpha = float(d.alpha)
+                self.stages.lap("guidance")
                 self._record_guidance(t, *meas[:4], xp, xvp, *meas[4:], d)
+                self.stages.lap("series")
                 self._command(*meas[:4], a_u, alpha, cmd.a_a, cmd.a_b, target_down, 0.0)
+                self.stages.lap("setpoints")
                 self._record_rerun(
                     t,
                     pa,
@@ -800,6 +880,7 @@ class Mission:
                     cmd.a_a,
                     cmd.a_b,
                 )
+                self.stages.lap("rerun")
                 return
         # TERMINAL: track the platform, descend onto it
         xi = math.atan2(xa[1] - xb[1], xa[0] - xb[0])
@@ -1170,7 +1251,15 @@ class Mission:
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
                 else None,
-                "timing": _timing_stats(self.timing),
+                "timing": {
+                    **_timing_stats(self.timing),
+                    "stages": self.stages.stats(),
+                    "loop": self.loop.as_dict(self.now_s()),
+                    "trigger": {
+                        "mode": "telemetry" if self._event_driven() else "tick",
+                        "cycles": self.triggers,
+                    },
+                },
                 "recorded_cycles": self.rec.cycles if self.rec is not None else 0,
                 "vehicle_params": self.params_read,
                 "signing": {link.name: link.signing_counts() for link in self.links},

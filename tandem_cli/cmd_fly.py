@@ -65,6 +65,13 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         "frame decoded is wall time: tandem demo 1.45x faster measured; else all)",
     )
     p.add_argument(
+        "--trigger",
+        choices=("telemetry", "tick"),
+        default="telemetry",
+        help="real time: start each cycle when both vehicles' newest positions are in "
+        "(telemetry; the tick as fallback) or on the clock's tick",
+    )
+    p.add_argument(
         "--setpoint-rate",
         type=float,
         default=None,
@@ -269,6 +276,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "rate_hz": args.rate,
         "setpoint_rate_hz": RADIO_RATE_HZ if radio else getattr(args, "setpoint_rate", None),
         "streams": _streams(args, radio, over.get("lockstep", getattr(args, "lockstep", False))),
+        "trigger": getattr(args, "trigger", "telemetry"),
         "altitude_m": args.altitude,
         "end": args.end,
         "lockstep": getattr(args, "lockstep", False),
