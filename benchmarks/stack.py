@@ -32,9 +32,11 @@ PX4_MEASURE_S = 4.0  # wall seconds per factor, after ready
 STABLE = 0.9  # measured / requested speed to call a factor stable
 
 
-def _run(argv: list[str], timeout: float) -> tuple[int, float, str]:
+def _run(
+    argv: list[str], timeout: float, cwd: Path = ROOT, env: dict[str, str] | None = None
+) -> tuple[int, float, str]:
     t0 = time.monotonic()
-    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
     return p.returncode, time.monotonic() - t0, p.stdout[-2000:] + p.stderr[-2000:]
 
 
@@ -51,12 +53,18 @@ def _ms(stats: dict[str, Any] | None) -> dict[str, float] | None:
     return {k: v * 1e3 for k, v in stats.items() if k in ("mean", "p50", "p99", "max")}
 
 
-def lockstep(moving: bool = True) -> dict[str, Any]:
-    """`tandem demo [--moving]` in lockstep: speed of each mission's flight loop."""
+def lockstep(
+    moving: bool = True,
+    tandem: list[str] = TANDEM,
+    cwd: Path = ROOT,
+    env: dict[str, str] | None = None,
+) -> dict[str, Any]:
+    """`tandem demo [--moving]` in lockstep (recording on): speed of each mission's flight
+    loop, and of the whole command (mission clock at the end over the command's wall)."""
     with tempfile.TemporaryDirectory(prefix="tandem-bench-") as tmp:
-        argv = [*TANDEM, "demo", "--out", str(Path(tmp) / "demo"), "--no-rrd"]
+        argv = [*tandem, "demo", "--out", str(Path(tmp) / "demo")]
         argv += ["--moving"] if moving else []
-        code, wall, tail = _run(argv, 900)
+        code, wall, tail = _run(argv, 900, cwd, env)
         out: dict[str, Any] = {"command_wall_s": wall, "delivered": code == 0}
         if code != 0:
             out["tail"] = tail
@@ -67,7 +75,9 @@ def lockstep(moving: bool = True) -> dict[str, Any]:
                 continue
             t = s.get("timing", {})
             loop = t.get("loop", {})
+            events = s.get("events") or [{}]
             missions[case] = {
+                "mission_clock_s": events[-1].get("t_s"),
                 "delivered": s.get("delivered"),
                 "loop": loop,
                 "stages_ms": {k: _ms(v) for k, v in t.get("stages", {}).items()},
@@ -76,20 +86,27 @@ def lockstep(moving: bool = True) -> dict[str, Any]:
         out["missions"] = missions
         sim = sum(m["loop"].get("sim_s", 0.0) for m in missions.values())
         loop_wall = sum(m["loop"].get("wall_s", 0.0) for m in missions.values())
+        clock = sum(m["mission_clock_s"] or 0.0 for m in missions.values())
         out["sim_s"] = sim
         out["loop_speed_x"] = sim / loop_wall if loop_wall > 0 else None
-        out["command_speed_x"] = sim / wall if sim > 0 else None
+        out["mission_clock_s"] = clock
+        out["command_speed_x"] = clock / wall if clock > 0 else None
         return out
 
 
-def realtime() -> dict[str, Any]:
+def realtime(
+    tandem: list[str] = TANDEM,
+    cwd: Path = ROOT,
+    env: dict[str, str] | None = None,
+    extra: tuple[str, ...] = (),
+) -> dict[str, Any]:
     """`tandem pil --realtime --law smooth`: latency and jitter percentiles (ms)."""
     with tempfile.TemporaryDirectory(prefix="tandem-bench-") as tmp:
-        argv = [*TANDEM, "pil", "--realtime", "--law", "smooth", "--no-figure", "--no-rrd",
+        argv = [*tandem, "pil", *extra, "--realtime", "--law", "smooth", "--no-figure", "--no-rrd",
                 "--out", str(Path(tmp) / "pil"),
                 "--vehicle-param", "MPC_TILTMAX_AIR=70",
                 "--vehicle-param", "COM_OF_LOSS_T=5"]  # fmt: skip
-        code, wall, tail = _run(argv, 600)
+        _code, wall, tail = _run(argv, 600, cwd, env)
         s = _summary(Path(tmp) / "pil" / "summary.json")
         t = s.get("timing", {})
         out = {
@@ -149,6 +166,7 @@ def px4_sih_speed() -> dict[str, Any]:
 
 
 def bench(px4: bool = True, moving: bool = True) -> dict[str, Any]:
+    """Every section, one after another in this run."""
     out: dict[str, Any] = {"lockstep": lockstep(moving)}
     out["realtime"] = realtime()
     out["px4_sih"] = px4_sih_speed() if px4 else {"skipped": "--no-px4"}
@@ -163,7 +181,7 @@ def table(r: dict[str, Any]) -> list[str]:
         lines.append(
             f"lockstep {case:9s}: {loop.get('sim_s', 0):5.1f} s mission in "
             f"{loop.get('wall_s', 0):5.1f} s of flight loop = {loop.get('speed_x', 0):5.1f}x "
-            f"real time ({m['delivered'] and 'delivered' or 'NOT delivered'})"
+            f"real time ({'delivered' if m['delivered'] else 'NOT delivered'})"
         )
         stages = " ".join(
             f"{k} {v['mean']:.3f}" for k, v in (m.get("stages_ms") or {}).items() if v
@@ -172,8 +190,9 @@ def table(r: dict[str, Any]) -> list[str]:
             lines.append(f"  per-cycle stages, mean ms: {stages}")
     if ls.get("loop_speed_x"):
         lines.append(
-            f"lockstep both missions: flight loops {ls['loop_speed_x']:.1f}x real time; whole "
-            f"command {ls['command_wall_s']:.1f} s wall = {ls['command_speed_x']:.1f}x"
+            f"lockstep, all missions: flight loops {ls['loop_speed_x']:.1f}x real time; whole "
+            f"command {ls['mission_clock_s']:.1f} s of mission clock in "
+            f"{ls['command_wall_s']:.1f} s wall = {ls['command_speed_x']:.1f}x"
         )
     rt = r["realtime"]
     lat, jit = rt.get("telemetry_to_setpoint_ms"), rt.get("cycle_jitter_ms")

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import singlestep
+from benchmarks import singlestep, stack
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.controller import Guidance, Plan, decide
 from guidance.sim import SERIES, simulate_batch
@@ -239,7 +239,10 @@ def bench_study(runs: int, workers: int) -> dict[str, Any]:
 
 
 def _table(r: dict[str, Any]) -> str:
-    lines = []
+    m = r["machine"]
+    la0, la1 = m.get("load_average_at_start"), m.get("load_average_at_end")
+    lines = [f"machine: {m['cpus']} cpus, 1-min load average {la0[0]:.1f} at start, "
+             f"{la1[0]:.1f} at end (ratios below are measured in this run)"]  # fmt: skip
     st = r["single_step"]
     for name, s in st.items():
         if name == "vs_c":
@@ -291,6 +294,8 @@ def _table(r: dict[str, Any]) -> str:
             f"{s['trajectory_mb']:.1f} MB; full series would need "
             f"{s['full_series_would_need_mb']:.0f} MB"
         )
+    if r.get("stack"):
+        lines += stack.table(r["stack"])
     t = r["targets"]
     lines.append(
         f"target MC speed-up vs sequential >= 20x: {t['mc_speedup_2_workers']:.1f}x "
@@ -321,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step-calls", type=int, help="single-state calls (default 1e5)")
     p.add_argument("--study-runs", type=int, help="runs of the memory study (default 10,000)")
     p.add_argument("--out", default="bench.json", help="JSON output (default bench.json)")
+    p.add_argument("--no-stack", action="store_true", help="skip the whole-stack section")
+    p.add_argument("--no-px4", action="store_true", help="skip PX4 SIH even where present")
     args = p.parse_args(argv)
     calls = args.step_calls or (10_000 if args.quick else 100_000)
     study_runs = (
@@ -333,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
             "numpy": np.__version__,
             "platform": platform.platform(),
             "cpus": os.cpu_count(),
+            "load_average_at_start": os.getloadavg(),
         },
         "quick": args.quick,
     }
@@ -349,6 +357,9 @@ def main(argv: list[str] | None = None) -> int:
     if study_runs > 0:
         print(f"{study_runs}-run study ...", flush=True)
         r["study"] = bench_study(study_runs, 2)
+    if not args.no_stack:
+        print("whole stack: lockstep demo, real-time PIL, PX4 SIH ...", flush=True)
+        r["stack"] = stack.bench(px4=not args.no_px4, moving=not args.quick)
     seq = r["sequential"]["wall_s"]
     mcs = r["montecarlo"]
     pre = "dask" if "dask-2" in mcs else "pool"
@@ -370,6 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         r["targets"]["dask_scaling_2"] = scale
         r["targets"]["dask_scaling_met"] = scale >= 1.6
     r["wall_s"] = time.perf_counter() - t_all
+    r["machine"]["load_average_at_end"] = os.getloadavg()
     print()
     print(_table(r))
     out = Path(args.out)
