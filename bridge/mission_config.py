@@ -13,6 +13,8 @@ from bridge import setpoints as sp
 from bridge.platform import FeedRules
 from guidance.scenarios import Case
 
+TRIGGERS = ("telemetry", "tick")
+
 
 @dataclass(frozen=True)
 class MissionConfig:
@@ -54,6 +56,10 @@ class MissionConfig:
     # world steps on a setpoint): the held pair is re-sent each step, a new one every
     # 1/rate s, and the measured states move on at the same rate.
     setpoint_rate_hz: float | None = None
+    # real time: a cycle starts when the newest positions of both vehicles have arrived
+    # ("telemetry"; rate-capped at twice rate_hz, the tick 1.5 periods late as fallback) or
+    # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
+    trigger: str = "telemetry"
     t_max_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -71,6 +77,8 @@ class MissionConfig:
                 f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
                 f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
             )
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
         if self.end not in ("land", "hold"):
