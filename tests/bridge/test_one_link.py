@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -262,3 +263,55 @@ def test_swapped_keys_on_one_link_are_refused_before_arming(tmp_path):
     assert "A" in oc.reason and "signing" in oc.reason, oc.reason
     for i in (0, 1):
         assert not fl.emu.truth(i).armed
+
+
+def test_router_routes_by_target_system():
+    """Frames from each autopilot reach the ground unchanged; a ground frame addressed to
+    one system goes to that autopilot's link only, one without a target to every link."""
+    from pymavlink.dialects.v20 import common as mav
+
+    def sock() -> socket.socket:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(1.0)
+        return s
+
+    aps, ground = [sock(), sock()], sock()
+    sides = [VehicleSide(free_port(), ap.getsockname()[1]) for ap in aps]
+    with Router(sides, 0, ground.getsockname()[1]) as r:
+        for sysid, ap, side in zip((7, 8), aps, sides, strict=True):
+            hb = mav.MAVLink(None, srcSystem=sysid, srcComponent=1).heartbeat_encode(2, 12, 0, 0, 3)
+            frame = bytes(hb.pack(mav.MAVLink(None, srcSystem=sysid, srcComponent=1)))
+            ap.sendto(frame, ("127.0.0.1", side.bind))
+            got, _ = ground.recvfrom(65535)
+            assert got == frame  # byte for byte
+        enc = mav.MAVLink(None, srcSystem=245, srcComponent=191)
+        cmd = bytes(enc.command_long_encode(8, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(enc))
+        ground.sendto(cmd, ("127.0.0.1", r.listen_port))
+        assert aps[1].recvfrom(65535)[0] == cmd
+        aps[0].settimeout(0.3)
+        with pytest.raises(TimeoutError):
+            aps[0].recvfrom(65535)
+        hb = bytes(enc.heartbeat_encode(18, 8, 0, 0, 0).pack(enc))
+        ground.sendto(hb, ("127.0.0.1", r.listen_port))
+        assert aps[0].recvfrom(65535)[0] == hb and aps[1].recvfrom(65535)[0] == hb
+        assert r.counters()["systems"] == {"7": 0, "8": 1}
+    for s in (*aps, ground):
+        s.close()
+
+
+def test_clock_offset_ignores_queueing_and_follows_drift():
+    """The vehicle-clock offset is the least-delayed sample's: a sample that waited in a
+    queue does not move it, a reboot resets it, a clock drifting slower is followed."""
+    link = SharedLink(f"udpin:127.0.0.1:{free_port()}").vehicle("A", 1)
+    link._track_clock(1000, 10.0 + 0.002)  # 2 ms in flight
+    link._track_clock(1050, 10.05 + 0.040)  # 40 ms in a queue
+    assert link.clock_offset_s == pytest.approx(9.002, abs=2e-4)  # leak: 1 ms/s at most
+    link._track_clock(1100, 10.10 + 0.001)  # a faster one lowers it
+    assert link.clock_offset_s == pytest.approx(9.001, abs=1e-9)
+    for k in range(1, 101):  # the vehicle's clock runs 0.05 % slow for 100 s
+        link._track_clock(1100 + round(k * 1000 * 0.9995), 10.10 + 0.001 + k)
+    assert link.clock_offset_s == pytest.approx(9.001 + 0.05, abs=2e-3)
+    link._track_clock(5, 200.0)  # rebooted: its clock starts again
+    assert link.clock_offset_s == pytest.approx(200.0 - 0.005, abs=1e-9)
+    link.close()
