@@ -65,7 +65,8 @@ from bridge.links import (
     mode_name,
     wait_readable,
 )
-from bridge.mission_config import MissionConfig
+from bridge.loop_timing import LoopClock, StageTimer
+from bridge.mission_config import TRIGGERS, MissionConfig
 from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from bridge.safety import EndHold, SafetyStop
@@ -123,6 +124,10 @@ class _Stop:
             signal.signal(s, h)
 
 
+RATE_CAP = 0.5  # event-driven: no cycle sooner than this many periods after the last
+DEADLINE = 1.5  # event-driven: the tick fallback, this many periods after the last cycle
+
+
 class Mission:
     """One mission with two autopilots and one platform feed."""
 
@@ -149,6 +154,12 @@ class Mission:
         self.events: list[dict[str, Any]] = []
         self.series: dict[str, list[float]] = {}
         self.timing: dict[str, list[float]] = {"compute_s": [], "latency_s": [], "jitter_s": []}
+        self.stages = StageTimer()
+        self.loop = LoopClock()
+        self.triggers = dict.fromkeys(TRIGGERS, 0)
+        self._used_ms: dict[str, int] = {}  # t_boot_ms of each vehicle's sample last used
+        self._last_cycle_wall: float | None = None
+        self._clock_sent_us, self._engage_sent = -1, -1
         self.safety: dict[str, Any] = {}
         self.t_engage_s: float | None = None
         self.last_cycle_ms = -1
@@ -159,7 +170,9 @@ class Mission:
         self.gate: dict[str, Any] = {}
         self.terminal_info: dict[str, Any] = self.cycle.info
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
-        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+        # flushed at the end of every cycle and wait tick: whole lines on disk at a crash,
+        # one write per cycle instead of one per message
+        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1 << 20)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
@@ -252,6 +265,7 @@ class Mission:
             link.poll()
             link.send_heartbeat()
         self._update_gnss()  # no fix is skipped while a verb waits
+        self._tlog.flush()
         if self.standing is None:
             return
         now = time.monotonic()
@@ -260,10 +274,21 @@ class Mission:
             return
         self._last_stream = now
         self.last_cycle_ms = self.now_ms()
-        if self.clock_pub is not None:
-            self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+        self._publish_clock(self.platform_now_us())
         for link, build in zip(self.links, self.standing, strict=True):
             link.send_setpoint(build(), link.last_t_boot_ms)
+
+    def _publish_clock(self, now_us: int, force: bool = False) -> None:
+        """The mission clock to the platform publisher: forward only (it may run one step
+        ahead, see `_fly`; the platform's future tolerance covers that)."""
+        engage = self._engage_us()
+        if self.clock_pub is None:
+            return
+        if not force and now_us <= self._clock_sent_us and engage == self._engage_sent:
+            return
+        now_us = max(now_us, self._clock_sent_us)
+        self.clock_pub.publish(now_us, engage)
+        self._clock_sent_us, self._engage_sent = now_us, engage
 
     def _engage_us(self) -> int:
         if self.t_engage_s is None or not self.cfg.lockstep:
@@ -447,8 +472,8 @@ class Mission:
         while any(link.kin is None for link in self.links) or self.feed.latest is None:
             self._check_signal()
             self._stream(force=True)
-            if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+            if self.clock_pub is not None:  # again and again: the publisher may join late
+                self._publish_clock(self.platform_now_us(), force=True)
             if time.monotonic() > wait_until:
                 missing = [link.name for link in self.links if link.kin is None]
                 if self.feed.latest is None:
@@ -635,13 +660,35 @@ class Mission:
                     break
                 wait_readable(list(self.links), 0.005)
             return 0.0
+        event = self._event_driven()
+        earliest = (self._last_cycle_wall or 0.0) + RATE_CAP * self.cfg.dt
         while True:
             for link in self.links:
                 link.poll()
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
+            if event and now >= earliest and self._fresh_pair():
+                self.triggers["telemetry"] += 1
+                return 0.0
             if left <= 0.0:
+                self.triggers["tick"] += 1
                 return -left
+            if event:  # until data comes (or the rate cap lifts), at the latest the tick
+                until = earliest - now if self._fresh_pair() else left
+                wait_readable(list(self.links), max(0.0, min(left, until)))
+                continue
             wait_readable(list(self.links), min(left, 0.002) if left < 0.003 else left - 0.002)
+
+    def _event_driven(self) -> bool:
+        cfg = self.cfg
+        return cfg.trigger == "telemetry" and not cfg.lockstep and cfg.setpoint_rate_hz is None
+
+    def _fresh_pair(self) -> bool:
+        """Both vehicles have a position sample newer than the one the last cycle used."""
+        for link in self.links:
+            if link.kin is None or link.kin.t_boot_ms <= self._used_ms.get(link.name, -1):
+                return False
+        return True
 
     def _fly(self) -> None:
         cfg = self.cfg
@@ -652,12 +699,27 @@ class Mission:
         if self.state == st.TAKEOFF:
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
+        event = self._event_driven()
+        timer = self.stages
         while self.state != st.DONE:
-            next_t += cfg.dt
+            if event and self._last_cycle_wall is not None:
+                next_t = self._last_cycle_wall + DEADLINE * cfg.dt
+            else:
+                next_t += cfg.dt
+            timer.start()
             jitter = self._wait_cycle(next_t)
+            timer.lap("telemetry_wait")
             if not cfg.lockstep and jitter > 0.5:
                 next_t = time.monotonic()
             t_cycle_wall = time.monotonic()
+            if event:  # the loop's own regularity: |period - dt|
+                last = self._last_cycle_wall
+                jitter = abs(t_cycle_wall - last - cfg.dt) if last is not None else 0.0
+            self._last_cycle_wall = t_cycle_wall
+            self._used_ms = {
+                link.name: link.kin.t_boot_ms for link in self.links if link.kin is not None
+            }
+            self.loop.cycle(self.now_s())
             if cfg.lockstep and self.last_cycle_ms >= 0:
                 # steps this cycle covers: over a lossy or jittery link samples come in
                 # bunches; the reference and the profiles advance by the time that passed
@@ -667,14 +729,16 @@ class Mission:
             for link in self.links:
                 link.send_heartbeat(t_cycle_wall)
             if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+                self._publish_clock(self.platform_now_us())
                 self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
+            timer.lap("platform_wait")
             self._check_signal()
             self._check_links()
             pa, va, pb, vb = self._positions()
             pp, vp, ap = self._platform()
             m = Measured(pa, va, pb, vb, pp, vp, ap)
             self._check_geometry(pa, pb)
+            timer.lap("state")
             if self.state == st.TAKEOFF:
                 self._takeoff_cycle(pa, pb, target_down, va, vb)
             elif self.state in st.GUIDED:
@@ -688,6 +752,11 @@ class Mission:
                     _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
             elif self.state == st.LAND:
                 self._land_cycle(pa, pb, pp, vp)
+            self._tlog.flush()
+            timer.lap("telemetry_log")
+            if cfg.lockstep:  # the next step's clock now: its platform state comes back
+                # while the emulator steps, not after (one round trip per cycle saved)
+                self._publish_clock(self.platform_now_us() + round(cfg.dt * 1e6))
 
     def _check_links(self) -> None:
         timeout = self.cfg.telemetry_timeout_s
@@ -780,12 +849,17 @@ class Mission:
         if self.state == st.GUIDANCE:
             eng = engagement(g, case.theta_d)
             if eng.r >= cfg.r_terminal:
+                self.stages.lap("state")
                 out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
                 self._notes()
+                self.stages.lap("guidance")  # and the setpoints built
                 for k, v in out.row.items():
                     self.series.setdefault(k, []).append(v)
+                self.stages.lap("series")
                 self._send_pair(*out.setpoints)
+                self.stages.lap("setpoints_sent")
                 self._draw(t, out.drawn)
+                self.stages.lap("rerun")
                 return
             # the terminal gate: judged once, then this same cycle flies the terminal phase
             self.gate = judge_delivery(case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference)
@@ -936,7 +1010,15 @@ class Mission:
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
                 else None,
-                "timing": _timing_stats(self.timing),
+                "timing": {
+                    **_timing_stats(self.timing),
+                    "stages": self.stages.stats(),
+                    "loop": self.loop.as_dict(self.now_s()),
+                    "trigger": {
+                        "mode": "telemetry" if self._event_driven() else "tick",
+                        "cycles": self.triggers,
+                    },
+                },
                 "recorded_cycles": self.rec.cycles if self.rec is not None else 0,
                 "vehicle_params": self.params_read,
                 "signing": {link.name: link.signing_counts() for link in self.links},

@@ -1,6 +1,7 @@
 """The package stands on its own: a wheel installed into a fresh virtual environment
 outside the repository runs `tandem --version`, `tandem sim paper-stationary --no-figures`
-and `tandem demo` from an empty directory (shipped scenarios, no repository at hand).
+and `tandem demo --moving` (both missions) from an empty directory (shipped scenarios, no
+repository at hand).
 
 It builds the wheel from this tree, creates a venv in a temporary directory and installs the
 wheel with its dependencies through pip (which reuses its cache of already downloaded
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +20,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+SKIP = (".git", ".venv", "build", "dist", "runs", "*.egg-info", "__pycache__", ".*_cache",
+        ".hypothesis", "*.rrd", "*.npz")  # fmt: skip
 
 
 def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
@@ -32,15 +36,20 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
 def test_wheel_in_a_fresh_venv_runs_from_an_empty_directory(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["MPLBACKEND"] = "Agg"
+    # build from a copy of the tree: setuptools writes build/ and *.egg-info beside the sources
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*SKIP))
     wheels = tmp_path / "wheels"
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels),
-          str(ROOT)], tmp_path, env, 600)  # fmt: skip
+          str(src)], tmp_path, env, 600)  # fmt: skip
     (wheel,) = wheels.glob("tandem_lift-*.whl")
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", str(venv)], tmp_path, env, 300)
+    # no pip of its own: this environment's pip installs into it (`--python`), saving the
+    # bootstrap; the new venv still sees nothing but the standard library and the wheel's deps
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path, env, 300)
     py, tandem = venv / "bin" / "python", venv / "bin" / "tandem"
-    _run([str(py), "-m", "pip", "install", "--quiet", "--no-compile", "--disable-pip-version-check",
-          str(wheel)], tmp_path, env, 900)  # fmt: skip
+    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet", "--no-compile",
+          "--disable-pip-version-check", str(wheel)], tmp_path, env, 900)  # fmt: skip
     empty = tmp_path / "empty"
     empty.mkdir()
     # the installed code is the wheel's, not this tree
@@ -57,8 +66,11 @@ def test_wheel_in_a_fresh_venv_runs_from_an_empty_directory(tmp_path: Path) -> N
     prov = json.loads((empty / "sim" / "thetaL-90" / "summary.json").read_text())["provenance"]
     assert prov["version"] == version.split()[1]
     assert prov["commit"] is None  # a wheel has no checkout
-    out = _run([str(tandem), "demo", "--out", "demo"], empty, env, 300)
+    out = _run([str(tandem), "demo", "--moving", "--out", "demo"], empty, env, 600)
     assert "ALL DELIVERED" in out
-    (summary,) = (empty / "demo").glob("*/summary.json")
-    assert json.loads(summary.read_text())["delivered"] is True
+    missions = {
+        p.parent.name: json.loads(p.read_text()) for p in (empty / "demo").glob("*/summary.json")
+    }
+    assert sorted(missions) == ["M1", "thetaL-90"]
+    assert all(m["delivered"] for m in missions.values())
     assert sorted(p.name for p in empty.iterdir()) == ["demo", "sim"]  # nothing else written
