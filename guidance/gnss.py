@@ -48,6 +48,9 @@ class GnssCorrection:
     q_v: float = 0.3  # m/s/sqrt(s), its velocity drift
     gate_m: float = 3.0  # |innovation| beyond this is an outlier
     q_a: float = 2.0  # m/s^2, white acceleration (constant-velocity propagation)
+    # fixes before the offsets are used (until then the estimate as it is): a few fixes
+    # of 0.2 m scatter would move it by decimetres (a false link stretch at the preflight)
+    min_fixes: int = 20
     propagate: str = "cv"  # "cv" (the fixes alone) or "estimate" (the estimate's change)
     offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
     vel_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -121,8 +124,9 @@ class GnssCorrection:
             P = (np.eye(4) - K @ H) @ P
         self._t_last, self._est_last, self._x, self._P = t, est, x, P
         self.fixes += 1
-        self.offset = est[:2] - x[:2]
-        self.vel_offset = est[2:] - x[2:]
+        if self.fixes >= self.min_fixes:
+            self.offset = est[:2] - x[:2]
+            self.vel_offset = est[2:] - x[2:]
         return True
 
     @property

@@ -48,8 +48,18 @@ def test_correction_removes_the_estimates_wander() -> None:
     assert c.fixes == len(ts) and c.outliers == 0
 
 
+def test_offsets_wait_for_enough_fixes() -> None:
+    c = GnssCorrection(min_fixes=5)
+    z = np.zeros(2)
+    for k in range(4):
+        c.update(0.1 * k, np.array([0.5, 0.0]), z, z, z)
+        np.testing.assert_allclose(c.offset, 0.0)  # the estimate as it is, so far
+    c.update(0.4, np.array([0.5, 0.0]), z, z, z)
+    assert c.offset[0] > 0.3
+
+
 def test_outliers_and_repeats_are_not_used() -> None:
-    c = GnssCorrection(gate_m=3.0)
+    c = GnssCorrection(gate_m=3.0, min_fixes=1)
     z = np.zeros(2)
     for k in range(20):
         c.update(0.1 * k, z, z, z, z)
@@ -66,7 +76,7 @@ def test_outliers_and_repeats_are_not_used() -> None:
 
 
 def test_corrected_state_keeps_other_components() -> None:
-    c = GnssCorrection()
+    c = GnssCorrection(min_fixes=1)
     c.update(0.0, np.array([1.0, 2.0]), np.zeros(2), np.array([0.5, 2.0]), np.zeros(2))
     p = c.position(np.array([1.0, 2.0, -10.0]))
     assert p[2] == -10.0 and p[0] == pytest.approx(0.5)
