@@ -56,6 +56,19 @@ class MissionConfig:
     # world steps on a setpoint): the held pair is re-sent each step, a new one every
     # 1/rate s, and the measured states move on at the same rate.
     setpoint_rate_hz: float | None = None
+    # track mode: formation keeping (reference closed on the measured formation, link
+    # feedback, drag feed-forward: guidance.keeper); "off" = the open trajectory
+    # generator; "auto": on unless the vehicles are the project's emulator (exact estimates;
+    # with its rigid payload the link feedback would only add internal force)
+    keeper: str = "auto"
+    # share of the vehicles' lateral acceleration the mission may plan with
+    # (guidance.envelope.fit_limits); missions beyond it are derated
+    envelope_margin: float = 0.7
+    # correct each vehicle's local estimate by its raw GNSS fix (guidance.gnss); "auto": on
+    # unless the vehicle is the project's emulator (it answers SIM_KDV; its estimate is its
+    # state). The fix's delay behind its stamp: 0 for PX4 SIH, ~EKF2_GPS_DELAY for a receiver
+    gnss_correction: str = "auto"
+    gnss_delay_s: float = 0.0
     # real time: a cycle starts when the newest positions of both vehicles have arrived
     # ("telemetry"; rate-capped at twice rate_hz, the tick 1.5 periods late as fallback) or
     # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
@@ -81,6 +94,16 @@ class MissionConfig:
             raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
+        for name in ("keeper", "gnss_correction"):
+            v = getattr(self, name)
+            if v not in ("auto", "on", "off"):
+                raise ValueError(f"{name}: must be 'auto', 'on' or 'off' (got {v!r})")
+        m = self.envelope_margin
+        if not (math.isfinite(m) and 0.0 < m <= 1.0):
+            raise ValueError(f"envelope_margin: must be in (0, 1] (got {m!r})")
+        g = self.gnss_delay_s
+        if not (math.isfinite(g) and 0.0 <= g <= 1.0):
+            raise ValueError(f"gnss_delay_s: must be in [0, 1] s (got {g!r})")
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (

@@ -44,7 +44,7 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -78,9 +78,12 @@ from bridge.terminal import (
     terminal_step,
 )
 from guidance.controller import Guidance
+from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
+from guidance.gnss import GnssCorrection, at_time
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
+LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
     1: "Altitude mode (without manual input PX4 descends)",
@@ -181,6 +184,12 @@ class Mission:
         self._land_started = 0.0
         self._lockstep_missed = False
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
+        # each vehicle's estimate corrected by its GNSS fixes (guidance.gnss); the envelope
+        # the mission was fitted into (guidance.envelope)
+        self.gnss = {link.name: GnssCorrection() for link in self.links}
+        self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        self._emulator = False  # the vehicles answered SIM_KDV (the project's emulator)
+        self.envelope_fit: dict[str, Any] = {}
         for link in self.links:
             link.on_message = self._telemetry
         feed.rules = cfg.feed_rules
@@ -255,6 +264,7 @@ class Mission:
         for link in self.links:
             link.poll()
             link.send_heartbeat()
+        self._update_gnss()  # no fix is skipped while a verb waits
         self._tlog.flush()
         if self.standing is None:
             return
@@ -343,6 +353,8 @@ class Mission:
             self.streams[link.name] = configure_streams(
                 link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
             )
+            if self._gnss_on:  # the raw fixes for guidance.gnss (also with "minimal")
+                link.set_message_interval(24, 10.0, tick=self._stream)  # GPS_RAW_INT
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -370,6 +382,7 @@ class Mission:
         carry the queueing of a busy moment). The shift is bounded by the telemetry
         timeout (older samples are a safety stop anyway)."""
         assert self.frame is not None
+        self._update_gnss()
         out = []
         now_ms = self.now_ms()
         t_sample = [link.sample_time_s() for link in self.links]
@@ -384,9 +397,39 @@ class Mission:
             else:
                 lag = max(newest - t_s, 0.0) if t_s is not None else 0.0
             pos = pos + kin.vel * min(lag, self.cfg.telemetry_timeout_s)
-            out.append(pos)
-            out.append(kin.vel.copy())
+            corr = self.gnss[link.name]  # guidance.gnss: the estimate's wander removed
+            out.append(corr.position(pos))
+            out.append(corr.velocity(kin.vel))
+        ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
+        self.cycle.offsets = ((ga.offset, ga.vel_offset), (gb.offset, gb.vel_offset))
         return out[0], out[1], out[2], out[3]
+
+    def _update_gnss(self) -> None:
+        """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
+        if not self._gnss_on or self.frame is None:
+            return
+        for link in self.links:
+            hist, corr = link.kin_history, self.gnss[link.name]
+            if link.origin is None or len(hist) < 2:
+                continue
+            h: np.ndarray | None = None
+            for fix in link.gnss_fixes:  # every fix not yet used, oldest first
+                t = fix.t_s - self.cfg.gnss_delay_s
+                if corr.t_last is not None and t <= corr.t_last:
+                    continue
+                h = np.asarray(hist) if h is None else h
+                est = at_time(h[:, 0], h[:, 1:], t)
+                if est is None:
+                    continue
+                est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
+                fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
+                corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+
+    def _veh(self, link: AutopilotLink, pos: Any) -> np.ndarray:
+        """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
+        p = np.array(pos, dtype=float)
+        p[:2] += self.gnss[link.name].offset
+        return p
 
     def _sample(self, link: AutopilotLink) -> Any:
         """The LOCAL_POSITION_NED in use: the latest, or in lockstep with a setpoint rate
@@ -451,10 +494,58 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
+        # formation keeping (guidance.keeper): "auto" is on unless the vehicles are the
+        # project's emulator (exact estimates; its rigid payload would only feel the force)
+        self.cycle.keeper_on = cfg.keeper == "on" or (cfg.keeper == "auto" and not self._emulator)
         self._goto(st.ARM, "preflight_passed", "preflight passed")
+
+    def _drag(self, link: AutopilotLink) -> tuple[float, str]:
+        """The vehicle's linear drag over mass (1/s) and where it came from.
+
+        The project's emulator states it (SIM_KDV, per unit mass); PX4's SIH simulator
+        has SIH_KDV (N s/m) and SIH_MASS (kg); a real vehicle has neither: 0, said so."""
+        kdv = link.get_param("SIM_KDV", timeout=0.5, tick=self._stream)
+        if kdv is not None:
+            if self.cfg.gnss_correction == "auto":
+                self._gnss_on = False  # the emulator: its estimate is its state
+                self.gnss = {n: GnssCorrection() for n in self.gnss}
+            self._emulator = True
+            return float(kdv), "SIM_KDV"
+        kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
+        if kdv is not None:
+            mass = link.get_param("SIH_MASS", timeout=1.0, tick=self._stream)
+            if mass is not None and mass > 0.0:
+                return float(kdv) / float(mass), "SIH_KDV / SIH_MASS"
+            return float(kdv), "SIH_KDV (SIH_MASS unread: 1 kg assumed)"
+        return 0.0, "unknown (no SIM_KDV or SIH_KDV): no drag feed-forward, none in the envelope"
+
+    def _fit_envelope(self, caps: list[VehicleCapability]) -> None:
+        """Derate the mission's v_max, a_max into what the vehicles can fly, or refuse."""
+        case = self.case
+        margin = self.cfg.envelope_margin if max(c.drag_per_s for c in caps) > 0.0 else 1.0
+        fit = fit_limits(case.limits, caps, margin)
+        self.envelope_fit = fit.as_dict()
+        for note in fit.notes:
+            self._event(f"envelope: {note}", "WARN")
+        if fit.derated:
+            self.case = replace(case, limits=fit.limits)
+            self.cycle.case = self.case
+            self.cycle.guidance = Guidance(self.case, self.cfg.dt)
+        env = self.case.envelope
+        self._event(
+            f"envelope: v_max {fit.limits.v_max:.3g} m/s, a_max {fit.limits.a_max:.3g} m/s^2 "
+            f"(|v_U| <= {env.v_u_max:.3g} m/s, |a_U| <= {env.a_u_max:.3g} m/s^2; lateral "
+            f"{fit.a_lateral:.3g} m/s^2, drag {fit.drag_per_s:.3g} /s)"
+        )
+        if case.kind == "maneuvering":
+            try:
+                check_mission(env, case.maneuver.speed_cap, case.a_p_max)
+            except EnvelopeError as exc:
+                raise SafetyStop(f"preflight: mission beyond the vehicles: {exc}") from None
 
     def _check_limits(self) -> None:
         lim = self.case.limits
+        caps: list[VehicleCapability] = []
         for link in self.links:
             vals = {
                 n: link.get_param(n, tick=self._stream)
@@ -484,12 +575,21 @@ class Mission:
                         f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})"
                     )
                 vals["COM_OBL_RC_ACT"] = 5.0
+            drag, source = self._drag(link)
+            self.params_read[f"{link.name}.drag_per_s"] = drag
+            self._event(f"{link.name}: linear drag {drag:g} /s ({source})")
+            caps.append(VehicleCapability(tilt, drag, v_max, a_hor, name=link.name))
+            if link is self.a:
+                self.cycle.keeper.drag_a = drag
+            else:
+                self.cycle.keeper.drag_b = drag
             act = int(vals["COM_OBL_RC_ACT"] or 0)
             self._event(
                 f"{link.name}: on offboard link loss ({vals['COM_OF_LOSS_T']:g} s without "
                 f"setpoints) PX4 switches to {OBL_ACTIONS.get(act, f'action {act}')} "
                 f"(COM_OBL_RC_ACT = {act})"
             )
+        self._fit_envelope(caps)
 
     def _platform_min_stamp(self) -> int:
         # the publisher stamps on period boundaries; the newest one is within a period
@@ -504,7 +604,9 @@ class Mission:
             target = p.copy()
             if down is not None:
                 target[2] = down
-            return lambda: sp.position(frame, link.origin, target)
+            target = self._veh(link, target)
+            v_off = self.gnss[link.name].vel_offset.copy()
+            return lambda: sp.position(frame, link.origin, target, 0.0, v_off)
 
         return make(self.a, p_a), make(self.b, p_b)
 
@@ -638,7 +740,7 @@ class Mission:
             self._check_geometry(pa, pb)
             timer.lap("state")
             if self.state == st.TAKEOFF:
-                self._takeoff_cycle(pa, pb, target_down)
+                self._takeoff_cycle(pa, pb, target_down, va, vb)
             elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
                 self._guided_cycle(m, target_down)
@@ -694,7 +796,14 @@ class Mission:
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
 
-    def _takeoff_cycle(self, pa: np.ndarray, pb: np.ndarray, target_down: float) -> None:
+    def _takeoff_cycle(
+        self,
+        pa: np.ndarray,
+        pb: np.ndarray,
+        target_down: float,
+        va: np.ndarray | None = None,
+        vb: np.ndarray | None = None,
+    ) -> None:
         assert self.frame is not None
         cfg = self.cfg
         self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
@@ -702,10 +811,23 @@ class Mission:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
         v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        self._send_pair(
-            sp.position(self.frame, self.a.origin, np.array([ta[0], ta[1], self.down_ref]), v_down),
-            sp.position(self.frame, self.b.origin, np.array([tb[0], tb[1], self.down_ref]), v_down),
-        )
+        if self.cycle.keeper_on and cfg.setpoint_mode == "track":
+            # the formation kept from the ground up (guidance.keeper)
+            f = Formation.measured(Measured(pa, va, pb, vb, pa, va, va), self.case.link.sigma)
+            self.cycle.t_now = self.now_s()
+            self._send_pair(*self.cycle.hold_formation(f, self.down_ref, v_down, self._cycle_dt))
+        else:
+            ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
+            self._send_pair(
+                sp.position(
+                    self.frame, self.a.origin, self._veh(self.a, [ta[0], ta[1], self.down_ref]),
+                    v_down, ga.vel_offset,
+                ),
+                sp.position(
+                    self.frame, self.b.origin, self._veh(self.b, [tb[0], tb[1], self.down_ref]),
+                    v_down, gb.vel_offset,
+                ),
+            )  # fmt: skip
         ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
         still = all(
             link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
@@ -720,6 +842,7 @@ class Mission:
         assert self.t_engage_s is not None
         cfg, case, cycle = self.cfg, self.case, self.cycle
         t = self.now_s() - self.t_engage_s
+        cycle.t_now = self.now_s()
         f = Formation.measured(m, case.link.sigma)
         g = cycle.guided(f)
         self._notes()
@@ -766,9 +889,14 @@ class Mission:
         assert self.frame is not None
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = press_target(p, float(pp[2]))
+                target = self._veh(link, press_target(p, float(pp[2])))
+                # a descent-rate feed-forward too: PX4's land detector sees ground contact
+                # only while the vertical velocity setpoint asks a descent of at least
+                # 0.9 MPC_LAND_SPEED (0.63 m/s); pressed by a position alone PX4 stays "in
+                # air" and refuses the disarm (measured on PX4 SIH)
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, target), link.last_t_boot_ms
+                    sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
+                    link.last_t_boot_ms,
                 )
                 if self.now_ms() % 100 < 10:
                     link.send_command(400, (0.0,))
@@ -866,6 +994,18 @@ class Mission:
                 "rate_hz": self.cfg.rate_hz,
                 "setpoint_rate_hz": self.cfg.setpoint_rate_hz,
                 "terminal": self.terminal_info,
+                "envelope_fit": self.envelope_fit,
+                "formation_keeper": {"on": self.cycle.keeper_on, **self.cycle.keeper_info}
+                if self.cfg.setpoint_mode == "track"
+                else None,
+                "gnss_correction": {
+                    link.name: {
+                        "on": self._gnss_on,
+                        "fixes": self.gnss[link.name].fixes,
+                        "outliers": self.gnss[link.name].outliers,
+                    }
+                    for link in self.links
+                },
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
@@ -896,6 +1036,8 @@ class Mission:
         write_json(self.out / "summary.json", summary)
         if series:
             write_series(self.out / "series.npz", series)
+        if self.cycle.keeper_rows:
+            np.save(self.out / "keeper.npy", np.asarray(self.cycle.keeper_rows))
         if self.rec is not None:
             self.rec.close()
         return summary

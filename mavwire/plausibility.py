@@ -23,6 +23,9 @@ def implausible(msg: Any) -> str | None:
             return "non-finite"
         if max(map(abs, pos)) > POS_MAX_M or max(map(abs, vel)) > VEL_MAX_MPS:
             return "out of range"
+    elif mtype == "GPS_RAW_INT" and msg.fix_type >= 3:
+        if not (abs(msg.lat) <= 900_000_000 and abs(msg.lon) <= 1_800_000_000):
+            return "position out of range"
     elif mtype == "HOME_POSITION":
         xyz = (msg.x, msg.y, msg.z)
         if not all(math.isfinite(v) and abs(v) <= POS_MAX_M for v in xyz):

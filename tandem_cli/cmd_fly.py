@@ -121,6 +121,27 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
     p.add_argument(
+        "--keeper",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="track mode: formation keeping (reference closed on the measured formation, link "
+        "feedback, drag feed-forward); auto = on unless the vehicles are the emulator",
+    )
+    p.add_argument(
+        "--gnss-correction",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="correct each vehicle's estimate by its raw GNSS fix (GPS_RAW_INT); auto = on "
+        "unless the vehicles are the emulator",
+    )
+    p.add_argument(
+        "--envelope-margin",
+        type=float,
+        default=0.7,
+        help="share of the vehicles' lateral acceleration (tilt, drag) a mission may plan "
+        "with; beyond it v_max and a_max are derated",
+    )
+    p.add_argument(
         "--set-failsafe-hold",
         action="store_true",
         help="set COM_OBL_RC_ACT = 5 (Hold) on both vehicles",
@@ -289,6 +310,9 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
         "set_failsafe_hold": args.set_failsafe_hold,
+        "keeper": getattr(args, "keeper", "auto"),
+        "gnss_correction": getattr(args, "gnss_correction", "auto"),
+        "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)
     return MissionConfig(**kw)
