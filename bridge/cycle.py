@@ -27,6 +27,7 @@ from bridge.mission_config import MissionConfig
 from guidance.controller import Decision, Guidance
 from guidance.engagement import relative_state, wrap
 from guidance.formation import agent_state, link_angle, link_length, link_rate
+from guidance.keeper import FormationKeeper
 from guidance.reference import FormationReference
 
 # series columns taken from the guidance's Decision as they are
@@ -187,6 +188,18 @@ class GuidanceCycle:
         self.origins: tuple[Geodetic, Geodetic] | None = None
         self.info: dict[str, Any] = {}
         self.notes: list[tuple[str, str]] = []
+        # formation keeping (guidance.keeper): on/off settled by the mission's preflight
+        self.keeper = FormationKeeper()
+        self.keeper_on = cfg.keeper == "on"  # "auto": the mission's preflight decides
+        self.keeper_info: dict[str, float] = {}
+        self.keeper_rows: list[tuple[float, ...]] = []  # per track cycle (keeper.npy)
+        # each vehicle's estimate offsets (position, velocity; guidance.gnss), set by the
+        # mission each cycle: a true target p is sent as p + offset
+        self.offsets: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] = (
+            (np.zeros(2), np.zeros(2)),
+            (np.zeros(2), np.zeros(2)),
+        )
+        self.t_now = 0.0  # the mission's clock, for the keeper's rows
 
     def bind(self, frame: CommonFrame, origin_a: Geodetic, origin_b: Geodetic) -> None:
         """The common frame and each vehicle's local origin (known once connected)."""
@@ -205,6 +218,8 @@ class GuidanceCycle:
         if not self.closes_on_reference:
             return f
         ref = self.anchor(f)
+        if self.keeper_on:  # once per cycle: closed on the measured formation
+            ref = self.reference = self.keeper.close(ref, f.xa, f.xva, f.xb, f.xvb, self.cfg.dt)
         ra, rb = ref.uavs(np.zeros(2), 0.0)
         return replace(
             f, xa=ra.pos, xva=ra.vel, xb=rb.pos, xvb=rb.vel, p_u=ref.p_u.copy(), v_u=ref.v_u.copy()
@@ -268,7 +283,44 @@ class GuidanceCycle:
         ref = self.anchor(f)
         ref.advance(a_u, alpha, dt)
         ra, rb = ref.uavs(a_u, alpha)
+        if self.keeper_on:
+            ra, rb = self._kept(ref, a_u, alpha, f, ra, rb, dt)
+        (pa, va), (pb, vb) = self.offsets
         return (
-            sp.track(fr, oa, ra.pos, ra.vel, ra.acc, down, v_down),
-            sp.track(fr, ob, rb.pos, rb.vel, rb.acc, down, v_down),
+            sp.track(fr, oa, ra.pos + pa, ra.vel + va, ra.acc, down, v_down),
+            sp.track(fr, ob, rb.pos + pb, rb.vel + vb, rb.acc, down, v_down),
         )
+
+    def _kept(
+        self, ref: FormationReference, a_u: np.ndarray, alpha: float, f: Formation,
+        ra: Any, rb: Any, dt: float,
+    ) -> tuple[Any, Any]:  # fmt: skip
+        """The keeper's setpoints (link feedback, drag feed-forward) and its records."""
+        kept = self.keeper.setpoints(ref, a_u, alpha, f.xa, f.xva, f.xb, f.xvb, dt)
+        info = self.keeper_info
+        info["max_length_error_m"] = max(
+            info.get("max_length_error_m", 0.0), abs(kept.length_error)
+        )
+        info["max_link_error_m"] = max(
+            info.get("max_link_error_m", 0.0), float(np.hypot(*kept.link_error))
+        )
+        (pa, va), (pb, vb) = self.offsets
+        row = (
+            self.t_now, *kept.link_error, *(kept.a.pos - ra.pos), *(kept.b.pos - rb.pos),
+            *pa, *pb, *va, *vb, *f.xa, *f.xb, *kept.a.pos, *kept.b.pos,
+        )  # fmt: skip
+        self.keeper_rows.append(tuple(float(x) for x in row))
+        return kept.a, kept.b
+
+    def hold_formation(
+        self, f: Formation, down: float, v_down: float, dt: float
+    ) -> tuple[Setpoint, Setpoint]:
+        """Take-off with the keeper: a still formation reference at the take-off positions
+        (anchored on the first call), closed and kept as in guidance."""
+        if self.reference is None:
+            self.reference = FormationReference.from_uavs(
+                f.xa, np.zeros(2), f.xb, np.zeros(2), self.case.link.L, self.case.link.sigma
+            )
+        self.reference = self.keeper.close(self.reference, f.xa, f.xva, f.xb, f.xvb, dt)
+        z = np.zeros(2)
+        return self.command(f, z, 0.0, z, z, down, v_down, dt)

@@ -1,5 +1,5 @@
 """One autopilot connection over MAVLink (pymavlink): heartbeat, arm, mode, setpoints,
-telemetry, parameters. PX4 semantics (WIRE.md).
+telemetry, parameters. PX4 semantics (docs/px4-mavlink.md).
 
 The shape follows MAVSDK's plugins: verbs as methods (`arm`, `set_mode`, `takeoff`,
 `land`, `send_setpoint`, `get_param`), expected outcomes as `Result` values, never
@@ -8,7 +8,7 @@ latest telemetry; the blocking verbs call `poll()` and an optional `tick` (the c
 setpoint streaming) while they wait, so a vehicle is never left without setpoints.
 
 Telemetry is stamped twice: the vehicle's `time_boot_ms` (the clock that matters for
-lockstep and for durations, WIRE.md) and the local monotonic arrival time.
+lockstep and for durations, docs/px4-mavlink.md) and the local monotonic arrival time.
 
 MAVLink 2 signing (`enable_signing`, `mavwire.signing`): everything sent is signed;
 every received frame is checked by `LinkSigning.check` before anything looks at it. With
@@ -47,7 +47,7 @@ import os
 import select
 import struct
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -61,6 +61,7 @@ import contextlib
 from pymavlink import mavutil
 
 from bridge.frames import Geodetic, origin_from_home
+from guidance.gnss import fix_velocity
 from guidance.latency import ClockSync
 from mavwire import px4_params
 from mavwire.plausibility import implausible
@@ -73,7 +74,7 @@ AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
 CUSTOM_MODE_ENABLED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
-# PX4 (main, sub) modes (WIRE.md).
+# PX4 (main, sub) modes (docs/px4-mavlink.md).
 Mode = tuple[int, int]
 POSCTL: Mode = (3, 0)
 OFFBOARD: Mode = (6, 0)
@@ -139,11 +140,22 @@ class Kinematics:
     t_rx: float  # local monotonic arrival time, s
 
 
+@dataclass(frozen=True)
+class GnssFix:
+    """One GPS_RAW_INT fix (3D or better): where and how fast the receiver says it is."""
+
+    t_s: float  # the fix's time on the vehicle clock (time_usec), s
+    lat_deg: float
+    lon_deg: float
+    vel_ne: np.ndarray | None  # (2,) m/s north, east; None when unknown
+    t_rx: float
+
+
 @dataclass
 class Setpoint:
     """A SET_POSITION_TARGET_LOCAL_NED in the vehicle's own LOCAL_NED frame.
 
-    `type_mask` bit = 1 ignores the field (WIRE.md). Built by `bridge.setpoints`.
+    `type_mask` bit = 1 ignores the field (docs/px4-mavlink.md). Built by `bridge.setpoints`.
     """
 
     type_mask: int
@@ -206,6 +218,11 @@ class AutopilotLink:
         self.sysid: int | None = None
         self.heartbeat: Heartbeat | None = None
         self.kin: Kinematics | None = None
+        # recent LOCAL_POSITION_NED samples (t_boot s, n, e, vn, ve): the estimate at a
+        # GNSS fix's time (guidance.gnss); ~3 s at 100 Hz
+        self.kin_history: deque[tuple[float, float, float, float, float]] = deque(maxlen=300)
+        self.gnss: GnssFix | None = None
+        self.gnss_fixes: deque[GnssFix] = deque(maxlen=50)  # the recent ones, oldest first
         self.landed_state = LANDED_UNDEFINED
         self.origin: Geodetic | None = None
         self.origin_source = ""
@@ -398,6 +415,17 @@ class AutopilotLink:
                 t_rx=now,
             )
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
+            self.kin_history.append((msg.time_boot_ms * 1e-3, *vals[:2], *vals[3:5]))
+        elif mtype == "GPS_RAW_INT":
+            if msg.fix_type >= 3:
+                self.gnss = GnssFix(
+                    msg.time_usec * 1e-6,
+                    msg.lat * 1e-7,
+                    msg.lon * 1e-7,
+                    fix_velocity(msg.vel, msg.cog),
+                    now,
+                )
+                self.gnss_fixes.append(self.gnss)
         elif mtype == "TIMESYNC":
             if msg.tc1 != 0 and msg.ts1 in self._ts_sent:  # an answer to one of ours
                 self._ts_sent.remove(msg.ts1)

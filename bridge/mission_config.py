@@ -14,7 +14,8 @@ from bridge.platform import FeedRules
 from guidance.gate import GateLimits
 from guidance.scenarios import Case
 
-ANGLE_TOL_DEG = 1.0  # SPEC: landing-angle and link errors under 1 deg
+ANGLE_TOL_DEG = 1.0  # landing-angle and link errors under 1 deg (docs/simulation.md)
+TRIGGERS = ("telemetry", "tick")
 
 
 @dataclass(frozen=True)
@@ -57,13 +58,30 @@ class MissionConfig:
     # world steps on a setpoint): the held pair is re-sent each step, a new one every
     # 1/rate s, and the measured states move on at the same rate.
     setpoint_rate_hz: float | None = None
+    # track mode: formation keeping (reference closed on the measured formation, link
+    # feedback, drag feed-forward: guidance.keeper); "off" = the open trajectory
+    # generator; "auto": on unless the vehicles are the project's emulator (exact estimates;
+    # with its rigid payload the link feedback would only add internal force)
+    keeper: str = "auto"
+    # share of the vehicles' lateral acceleration the mission may plan with
+    # (guidance.envelope.fit_limits); missions beyond it are derated
+    envelope_margin: float = 0.7
+    # correct each vehicle's local estimate by its raw GNSS fix (guidance.gnss); "auto": on
+    # unless the vehicle is the project's emulator (it answers SIM_KDV; its estimate is its
+    # state). The fix's delay behind its stamp: 0 for PX4 SIH, ~EKF2_GPS_DELAY for a receiver
+    gnss_correction: str = "auto"
+    gnss_delay_s: float = 0.0
+    # real time: a cycle starts when the newest positions of both vehicles have arrived
+    # ("telemetry"; rate-capped at twice rate_hz, the tick 1.5 periods late as fallback) or
+    # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
+    trigger: str = "telemetry"
     t_max_s: float | None = None
     # the terminal gate (guidance.gate): descent only while every check holds; a failed
     # check -> go around (climb to altitude_m over the platform) and retry; after
     # max_attempts or gate_budget_s a commanded hold away from the deck
     max_attempts: int = 3
     gate_budget_s: float = 45.0
-    gate_r_m: float = 0.1  # range under which a descent may start (SPEC touchdown range)
+    gate_r_m: float = 0.1  # range under which a descent may start (the touchdown range tolerance)
     gate_abort_r_m: float = 0.25  # range beyond which a descent is abandoned
     gate_fresh_s: float = 0.2  # every state younger than this during the descent
     # latency compensation (guidance.latency): TIMESYNC every timesync_period_s, each
@@ -87,8 +105,20 @@ class MissionConfig:
                 f"setpoint_rate_hz: must be above 2 Hz (PX4's offboard minimum) and at "
                 f"most rate_hz = {self.rate_hz:g} (got {spr!r})"
             )
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
+        for name in ("keeper", "gnss_correction"):
+            v = getattr(self, name)
+            if v not in ("auto", "on", "off"):
+                raise ValueError(f"{name}: must be 'auto', 'on' or 'off' (got {v!r})")
+        m = self.envelope_margin
+        if not (math.isfinite(m) and 0.0 < m <= 1.0):
+            raise ValueError(f"envelope_margin: must be in (0, 1] (got {m!r})")
+        g = self.gnss_delay_s
+        if not (math.isfinite(g) and 0.0 <= g <= 1.0):
+            raise ValueError(f"gnss_delay_s: must be in [0, 1] s (got {g!r})")
         if self.end not in ("land", "hold"):
             raise ValueError(f"end: must be 'land' or 'hold' (got {self.end!r})")
         for name in (

@@ -44,7 +44,7 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -65,17 +65,21 @@ from bridge.links import (
     mode_name,
     wait_readable,
 )
-from bridge.mission_config import MissionConfig
+from bridge.loop_timing import LoopClock, StageTimer
+from bridge.mission_config import TRIGGERS, MissionConfig
 from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from bridge.safety import EndHold, GateHold, SafetyStop
 from bridge.terminal import contact, delivery_text, gated_step, judge_delivery, press_target
 from guidance.controller import Guidance
+from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
 from guidance.gate import GIVE_UP, TerminalGate
+from guidance.gnss import GnssCorrection, at_time
 from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
+LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
     1: "Altitude mode (without manual input PX4 descends)",
@@ -116,6 +120,10 @@ class _Stop:
             signal.signal(s, h)
 
 
+RATE_CAP = 0.5  # event-driven: no cycle sooner than this many periods after the last
+DEADLINE = 1.5  # event-driven: the tick fallback, this many periods after the last cycle
+
+
 class Mission:
     """One mission with two autopilots and one platform feed."""
 
@@ -142,6 +150,12 @@ class Mission:
         self.events: list[dict[str, Any]] = []
         self.series: dict[str, list[float]] = {}
         self.timing: dict[str, list[float]] = {"compute_s": [], "latency_s": [], "jitter_s": []}
+        self.stages = StageTimer()
+        self.loop = LoopClock()
+        self.triggers = dict.fromkeys(TRIGGERS, 0)
+        self._used_ms: dict[str, int] = {}  # t_boot_ms of each vehicle's sample last used
+        self._last_cycle_wall: float | None = None
+        self._clock_sent_us, self._engage_sent = -1, -1
         self.safety: dict[str, Any] = {}
         self.t_engage_s: float | None = None
         self.last_cycle_ms = -1
@@ -167,7 +181,9 @@ class Mission:
         self._last_timesync = -math.inf
         self._lat_used: dict[str, tuple[float, float]] = {}  # (offset, one-way) flown on
         # line-buffered: every record is on disk as it is written (a SIGKILL loses nothing)
-        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+        # flushed at the end of every cycle and wait tick: whole lines on disk at a crash,
+        # one write per cycle instead of one per message
+        self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1 << 20)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
         self.params_read: dict[str, float | None] = {}
@@ -179,6 +195,12 @@ class Mission:
         self._land_started = 0.0
         self._lockstep_missed = False
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
+        # each vehicle's estimate corrected by its GNSS fixes (guidance.gnss); the envelope
+        # the mission was fitted into (guidance.envelope)
+        self.gnss = {link.name: GnssCorrection() for link in self.links}
+        self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        self._emulator = False  # the vehicles answered SIM_KDV (the project's emulator)
+        self.envelope_fit: dict[str, Any] = {}
         for link in self.links:
             link.on_message = self._telemetry
             link.clock_ns = self.clock_ns
@@ -343,6 +365,8 @@ class Mission:
         for link in self.links:
             link.poll()
             link.send_heartbeat()
+        self._update_gnss()  # no fix is skipped while a verb waits
+        self._tlog.flush()
         if all(link.sysid is not None for link in self.links):
             self._timesync()
         if self.standing is None:
@@ -353,10 +377,21 @@ class Mission:
             return
         self._last_stream = now
         self.last_cycle_ms = self.now_ms()
-        if self.clock_pub is not None:
-            self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+        self._publish_clock(self.platform_now_us())
         for link, build in zip(self.links, self.standing, strict=True):
             link.send_setpoint(build(), link.last_t_boot_ms)
+
+    def _publish_clock(self, now_us: int, force: bool = False) -> None:
+        """The mission clock to the platform publisher: forward only (it may run one step
+        ahead, see `_fly`; the platform's future tolerance covers that)."""
+        engage = self._engage_us()
+        if self.clock_pub is None:
+            return
+        if not force and now_us <= self._clock_sent_us and engage == self._engage_sent:
+            return
+        now_us = max(now_us, self._clock_sent_us)
+        self.clock_pub.publish(now_us, engage)
+        self._clock_sent_us, self._engage_sent = now_us, engage
 
     def _engage_us(self) -> int:
         if self.t_engage_s is None or not self.cfg.lockstep:
@@ -425,6 +460,8 @@ class Mission:
             self.streams[link.name] = configure_streams(
                 link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
             )
+            if self._gnss_on:  # the raw fixes for guidance.gnss (also with "minimal")
+                link.set_message_interval(24, 10.0, tick=self._stream)  # GPS_RAW_INT
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -450,6 +487,7 @@ class Mission:
         their velocities (A's and B's samples can be of different steps). The raw
         samples stay in `_raw` (the touchdown is judged on them)."""
         assert self.frame is not None
+        self._update_gnss()
         out, raw = [], []
         if not self.ages:
             self._update_latency()
@@ -458,15 +496,16 @@ class Mission:
                 raise SafetyStop(f"{link.name}: no position")
             kin = self._sample(link)
             pos = self.frame.from_local(link.origin, kin.pos)
-            vel = kin.vel.copy()
+            corr = self.gnss[link.name]  # guidance.gnss: the estimate's wander removed
+            pos, vel = corr.position(pos), corr.velocity(kin.vel.copy())
             raw += [pos, vel]
-            if self._accel_t[link.name] != kin.t_boot_ms:
-                self._accel_t[link.name] = kin.t_boot_ms
-                self._accel[link.name].update(kin.t_boot_ms * 1e-3, vel)
             # velocity only: the acceleration estimated from successive velocity samples
             # (`_accel`, reported) amplifies their noise, and predicting A and B with it
             # broke a rigid link by 1.4 cm under load; over the horizons flown (< 0.4 s)
             # a few m/s^2 are a few cm
+            if self._accel_t[link.name] != kin.t_boot_ms:
+                self._accel_t[link.name] = kin.t_boot_ms
+                self._accel[link.name].update(kin.t_boot_ms * 1e-3, vel)
             acc = np.zeros(3)
             h = self.horizons.get(link.name, 0.0)
             if h > self.cfg.max_horizon_s:
@@ -477,7 +516,36 @@ class Mission:
             pos, vel = predict(pos, vel, acc, h)
             out += [pos, vel]
         self._raw = tuple(raw)
+        ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
+        self.cycle.offsets = ((ga.offset, ga.vel_offset), (gb.offset, gb.vel_offset))
         return out[0], out[1], out[2], out[3]
+
+    def _update_gnss(self) -> None:
+        """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
+        if not self._gnss_on or self.frame is None:
+            return
+        for link in self.links:
+            hist, corr = link.kin_history, self.gnss[link.name]
+            if link.origin is None or len(hist) < 2:
+                continue
+            h: np.ndarray | None = None
+            for fix in link.gnss_fixes:  # every fix not yet used, oldest first
+                t = fix.t_s - self.cfg.gnss_delay_s
+                if corr.t_last is not None and t <= corr.t_last:
+                    continue
+                h = np.asarray(hist) if h is None else h
+                est = at_time(h[:, 0], h[:, 1:], t)
+                if est is None:
+                    continue
+                est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
+                fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
+                corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+
+    def _veh(self, link: AutopilotLink, pos: Any) -> np.ndarray:
+        """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
+        p = np.array(pos, dtype=float)
+        p[:2] += self.gnss[link.name].offset
+        return p
 
     def _sample(self, link: AutopilotLink) -> Any:
         """The LOCAL_POSITION_NED in use: the latest, or in lockstep with a setpoint rate
@@ -531,8 +599,8 @@ class Mission:
         while any(link.kin is None for link in self.links) or self.feed.latest is None:
             self._check_signal()
             self._stream(force=True)
-            if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+            if self.clock_pub is not None:  # again and again: the publisher may join late
+                self._publish_clock(self.platform_now_us(), force=True)
             if time.monotonic() > wait_until:
                 missing = [link.name for link in self.links if link.kin is None]
                 if self.feed.latest is None:
@@ -553,10 +621,58 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
+        # formation keeping (guidance.keeper): "auto" is on unless the vehicles are the
+        # project's emulator (exact estimates; its rigid payload would only feel the force)
+        self.cycle.keeper_on = cfg.keeper == "on" or (cfg.keeper == "auto" and not self._emulator)
         self._goto(st.ARM, "preflight_passed", "preflight passed")
+
+    def _drag(self, link: AutopilotLink) -> tuple[float, str]:
+        """The vehicle's linear drag over mass (1/s) and where it came from.
+
+        The project's emulator states it (SIM_KDV, per unit mass); PX4's SIH simulator
+        has SIH_KDV (N s/m) and SIH_MASS (kg); a real vehicle has neither: 0, said so."""
+        kdv = link.get_param("SIM_KDV", timeout=0.5, tick=self._stream)
+        if kdv is not None:
+            if self.cfg.gnss_correction == "auto":
+                self._gnss_on = False  # the emulator: its estimate is its state
+                self.gnss = {n: GnssCorrection() for n in self.gnss}
+            self._emulator = True
+            return float(kdv), "SIM_KDV"
+        kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
+        if kdv is not None:
+            mass = link.get_param("SIH_MASS", timeout=1.0, tick=self._stream)
+            if mass is not None and mass > 0.0:
+                return float(kdv) / float(mass), "SIH_KDV / SIH_MASS"
+            return float(kdv), "SIH_KDV (SIH_MASS unread: 1 kg assumed)"
+        return 0.0, "unknown (no SIM_KDV or SIH_KDV): no drag feed-forward, none in the envelope"
+
+    def _fit_envelope(self, caps: list[VehicleCapability]) -> None:
+        """Derate the mission's v_max, a_max into what the vehicles can fly, or refuse."""
+        case = self.case
+        margin = self.cfg.envelope_margin if max(c.drag_per_s for c in caps) > 0.0 else 1.0
+        fit = fit_limits(case.limits, caps, margin)
+        self.envelope_fit = fit.as_dict()
+        for note in fit.notes:
+            self._event(f"envelope: {note}", "WARN")
+        if fit.derated:
+            self.case = replace(case, limits=fit.limits)
+            self.cycle.case = self.case
+            self.cycle.guidance = Guidance(self.case, self.cfg.dt)
+        env = self.case.envelope
+        self._event(
+            f"envelope: v_max {fit.limits.v_max:.3g} m/s, a_max {fit.limits.a_max:.3g} m/s^2 "
+            f"(|v_U| <= {env.v_u_max:.3g} m/s, |a_U| <= {env.a_u_max:.3g} m/s^2; lateral "
+            f"{fit.a_lateral:.3g} m/s^2, drag {fit.drag_per_s:.3g} /s)"
+        )
+        if case.kind == "maneuvering":
+            try:
+                check_mission(env, case.maneuver.speed_cap, case.a_p_max)
+            except EnvelopeError as exc:
+                raise SafetyStop(f"preflight: mission beyond the vehicles: {exc}") from None
 
     def _check_limits(self) -> None:
         lim = self.case.limits
+        caps: list[VehicleCapability] = []
         for link in self.links:
             vals = {
                 n: link.get_param(n, tick=self._stream)
@@ -586,12 +702,21 @@ class Mission:
                         f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})"
                     )
                 vals["COM_OBL_RC_ACT"] = 5.0
+            drag, source = self._drag(link)
+            self.params_read[f"{link.name}.drag_per_s"] = drag
+            self._event(f"{link.name}: linear drag {drag:g} /s ({source})")
+            caps.append(VehicleCapability(tilt, drag, v_max, a_hor, name=link.name))
+            if link is self.a:
+                self.cycle.keeper.drag_a = drag
+            else:
+                self.cycle.keeper.drag_b = drag
             act = int(vals["COM_OBL_RC_ACT"] or 0)
             self._event(
                 f"{link.name}: on offboard link loss ({vals['COM_OF_LOSS_T']:g} s without "
                 f"setpoints) PX4 switches to {OBL_ACTIONS.get(act, f'action {act}')} "
                 f"(COM_OBL_RC_ACT = {act})"
             )
+        self._fit_envelope(caps)
 
     def _platform_min_stamp(self) -> int:
         # the publisher stamps on period boundaries; the newest one is within a period
@@ -606,7 +731,9 @@ class Mission:
             target = p.copy()
             if down is not None:
                 target[2] = down
-            return lambda: sp.position(frame, link.origin, target)
+            target = self._veh(link, target)
+            v_off = self.gnss[link.name].vel_offset.copy()
+            return lambda: sp.position(frame, link.origin, target, 0.0, v_off)
 
         return make(self.a, p_a), make(self.b, p_b)
 
@@ -660,13 +787,35 @@ class Mission:
                     break
                 wait_readable(list(self.links), 0.005)
             return 0.0
+        event = self._event_driven()
+        earliest = (self._last_cycle_wall or 0.0) + RATE_CAP * self.cfg.dt
         while True:
             for link in self.links:
                 link.poll()
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
+            if event and now >= earliest and self._fresh_pair():
+                self.triggers["telemetry"] += 1
+                return 0.0
             if left <= 0.0:
+                self.triggers["tick"] += 1
                 return -left
+            if event:  # until data comes (or the rate cap lifts), at the latest the tick
+                until = earliest - now if self._fresh_pair() else left
+                wait_readable(list(self.links), max(0.0, min(left, until)))
+                continue
             wait_readable(list(self.links), min(left, 0.002) if left < 0.003 else left - 0.002)
+
+    def _event_driven(self) -> bool:
+        cfg = self.cfg
+        return cfg.trigger == "telemetry" and not cfg.lockstep and cfg.setpoint_rate_hz is None
+
+    def _fresh_pair(self) -> bool:
+        """Both vehicles have a position sample newer than the one the last cycle used."""
+        for link in self.links:
+            if link.kin is None or link.kin.t_boot_ms <= self._used_ms.get(link.name, -1):
+                return False
+        return True
 
     def _fly(self) -> None:
         cfg = self.cfg
@@ -677,12 +826,27 @@ class Mission:
         if self.state == st.TAKEOFF:
             self.down_ref = float(p_a[2])
         target_down = -cfg.altitude_m if not cfg.engage_airborne else self.down_ref
+        event = self._event_driven()
+        timer = self.stages
         while self.state != st.DONE:
-            next_t += cfg.dt
+            if event and self._last_cycle_wall is not None:
+                next_t = self._last_cycle_wall + DEADLINE * cfg.dt
+            else:
+                next_t += cfg.dt
+            timer.start()
             jitter = self._wait_cycle(next_t)
+            timer.lap("telemetry_wait")
             if not cfg.lockstep and jitter > 0.5:
                 next_t = time.monotonic()
             t_cycle_wall = time.monotonic()
+            if event:  # the loop's own regularity: |period - dt|
+                last = self._last_cycle_wall
+                jitter = abs(t_cycle_wall - last - cfg.dt) if last is not None else 0.0
+            self._last_cycle_wall = t_cycle_wall
+            self._used_ms = {
+                link.name: link.kin.t_boot_ms for link in self.links if link.kin is not None
+            }
+            self.loop.cycle(self.now_s())
             if cfg.lockstep and self.last_cycle_ms >= 0:
                 # steps this cycle covers: over a lossy or jittery link samples come in
                 # bunches; the reference and the profiles advance by the time that passed
@@ -692,8 +856,9 @@ class Mission:
             for link in self.links:
                 link.send_heartbeat(t_cycle_wall)
             if self.clock_pub is not None:
-                self.clock_pub.publish(self.platform_now_us(), self._engage_us())
+                self._publish_clock(self.platform_now_us())
                 self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
+            timer.lap("platform_wait")
             self._check_signal()
             self._check_links()
             self._timesync()
@@ -702,8 +867,9 @@ class Mission:
             self._record_latency()
             m = Measured(pa, va, pb, vb, pp, vp, ap)
             self._check_geometry(pa, pb)
+            timer.lap("state")
             if self.state == st.TAKEOFF:
-                self._takeoff_cycle(pa, pb, target_down)
+                self._takeoff_cycle(pa, pb, target_down, va, vb)
             elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
                 self._guided_cycle(m, target_down)
@@ -715,6 +881,11 @@ class Mission:
                     _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
             elif self.state == st.LAND:
                 self._land_cycle(pa, pb, pp, vp)
+            self._tlog.flush()
+            timer.lap("telemetry_log")
+            if cfg.lockstep:  # the next step's clock now: its platform state comes back
+                # while the emulator steps, not after (one round trip per cycle saved)
+                self._publish_clock(self.platform_now_us() + round(cfg.dt * 1e6))
 
     def _check_links(self) -> None:
         timeout = self.cfg.telemetry_timeout_s
@@ -754,7 +925,14 @@ class Mission:
             if not link.send_setpoint(s, link.last_t_boot_ms):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
 
-    def _takeoff_cycle(self, pa: np.ndarray, pb: np.ndarray, target_down: float) -> None:
+    def _takeoff_cycle(
+        self,
+        pa: np.ndarray,
+        pb: np.ndarray,
+        target_down: float,
+        va: np.ndarray | None = None,
+        vb: np.ndarray | None = None,
+    ) -> None:
         assert self.frame is not None
         cfg = self.cfg
         self.down_ref = max(target_down, self.down_ref - cfg.climb_mps * self._cycle_dt)
@@ -762,10 +940,23 @@ class Mission:
             self._takeoff_xy = (pa.copy(), pb.copy())
         ta, tb = self._takeoff_xy
         v_down = -cfg.climb_mps if self.down_ref > target_down else 0.0
-        self._send_pair(
-            sp.position(self.frame, self.a.origin, np.array([ta[0], ta[1], self.down_ref]), v_down),
-            sp.position(self.frame, self.b.origin, np.array([tb[0], tb[1], self.down_ref]), v_down),
-        )
+        if self.cycle.keeper_on and cfg.setpoint_mode == "track":
+            # the formation kept from the ground up (guidance.keeper)
+            f = Formation.measured(Measured(pa, va, pb, vb, pa, va, va), self.case.link.sigma)
+            self.cycle.t_now = self.now_s()
+            self._send_pair(*self.cycle.hold_formation(f, self.down_ref, v_down, self._cycle_dt))
+        else:
+            ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
+            self._send_pair(
+                sp.position(
+                    self.frame, self.a.origin, self._veh(self.a, [ta[0], ta[1], self.down_ref]),
+                    v_down, ga.vel_offset,
+                ),
+                sp.position(
+                    self.frame, self.b.origin, self._veh(self.b, [tb[0], tb[1], self.down_ref]),
+                    v_down, gb.vel_offset,
+                ),
+            )  # fmt: skip
         ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
         still = all(
             link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
@@ -780,18 +971,24 @@ class Mission:
         assert self.t_engage_s is not None
         cfg, case, cycle = self.cfg, self.case, self.cycle
         t = self.now_s() - self.t_engage_s
+        cycle.t_now = self.now_s()
         f = Formation.measured(m, case.link.sigma)
         g = cycle.guided(f)
         self._notes()
         if self.state == st.GUIDANCE:
             eng = engagement(g, case.theta_d)
             if eng.r >= cfg.r_terminal:
+                self.stages.lap("state")
                 out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
                 self._notes()
+                self.stages.lap("guidance")  # and the setpoints built
                 for k, v in out.row.items():
                     self.series.setdefault(k, []).append(v)
+                self.stages.lap("series")
                 self._send_pair(*out.setpoints)
+                self.stages.lap("setpoints_sent")
                 self._draw(t, out.drawn)
+                self.stages.lap("rerun")
                 return
             # the guidance delivered: the gate's first judgement (reported), then this
             # same cycle flies the terminal phase, descending only while the gate allows
@@ -882,9 +1079,14 @@ class Mission:
         assert self.frame is not None
         for link, p in ((self.a, pa), (self.b, pb)):
             if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = press_target(p, float(pp[2]))
+                target = self._veh(link, press_target(p, float(pp[2])))
+                # a descent-rate feed-forward too: PX4's land detector sees ground contact
+                # only while the vertical velocity setpoint asks a descent of at least
+                # 0.9 MPC_LAND_SPEED (0.63 m/s); pressed by a position alone PX4 stays "in
+                # air" and refuses the disarm (measured on PX4 SIH)
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, target), link.last_t_boot_ms
+                    sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
+                    link.last_t_boot_ms,
                 )
                 if self.now_ms() % 100 < 10:
                     link.send_command(400, (0.0,))
@@ -1004,11 +1206,31 @@ class Mission:
                 },
                 "go_arounds": self.tgate.go_arounds,
                 "latency": self.latency_summary(),
+                "envelope_fit": self.envelope_fit,
+                "formation_keeper": {"on": self.cycle.keeper_on, **self.cycle.keeper_info}
+                if self.cfg.setpoint_mode == "track"
+                else None,
+                "gnss_correction": {
+                    link.name: {
+                        "on": self._gnss_on,
+                        "fixes": self.gnss[link.name].fixes,
+                        "outliers": self.gnss[link.name].outliers,
+                    }
+                    for link in self.links
+                },
                 "safety": self.safety,
                 "link_length_max_error_m": float(np.max(np.abs(link_len - self.case.link.L)))
                 if link_len is not None and link_len.size
                 else None,
-                "timing": _timing_stats(self.timing),
+                "timing": {
+                    **_timing_stats(self.timing),
+                    "stages": self.stages.stats(),
+                    "loop": self.loop.as_dict(self.now_s()),
+                    "trigger": {
+                        "mode": "telemetry" if self._event_driven() else "tick",
+                        "cycles": self.triggers,
+                    },
+                },
                 "recorded_cycles": self.rec.cycles if self.rec is not None else 0,
                 "vehicle_params": self.params_read,
                 "signing": {link.name: link.signing_counts() for link in self.links},
@@ -1026,6 +1248,8 @@ class Mission:
         write_json(self.out / "summary.json", summary)
         if series:
             write_series(self.out / "series.npz", series)
+        if self.cycle.keeper_rows:
+            np.save(self.out / "keeper.npy", np.asarray(self.cycle.keeper_rows))
         if self.rec is not None:
             self.rec.close()
         return summary

@@ -1,6 +1,6 @@
 """What each UAV is sent: SET_POSITION_TARGET_LOCAL_NED in its own local frame.
 
-Modes (WIRE.md: PX4 realises acceleration setpoints open loop):
+Modes (docs/px4-mavlink.md: PX4 realises acceleration setpoints open loop):
 
 - `accel`: the allocated horizontal acceleration with a z position holding the altitude
   (type_mask 3387: x, y, velocities, afz, yaw and yaw rate ignored). The paper's
@@ -66,8 +66,13 @@ def hold() -> Setpoint:
 
 
 def position(
-    frame: CommonFrame, origin: Geodetic, pos_ned: np.ndarray, v_down: float = 0.0
+    frame: CommonFrame,
+    origin: Geodetic,
+    pos_ned: np.ndarray,
+    v_down: float = 0.0,
+    vel_ne: np.ndarray | None = None,
 ) -> Setpoint:
-    """A position (common NED) with a vertical velocity feed-forward."""
+    """A position (common NED) with a vertical (and horizontal) velocity feed-forward."""
     p = frame.to_local(origin, np.asarray(pos_ned, float))
-    return Setpoint(MASK_POSITION_VEL, pos=p, vel=np.array([0.0, 0.0, v_down]))
+    vn, ve = (0.0, 0.0) if vel_ne is None else (float(vel_ne[0]), float(vel_ne[1]))
+    return Setpoint(MASK_POSITION_VEL, pos=p, vel=np.array([vn, ve, v_down]))

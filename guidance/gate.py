@@ -4,7 +4,7 @@ The paper's guidance ends at the landing radius r_land (its laws are singular at
 beyond the paper, the descent onto the deck is allowed only while every check holds
 (`evaluate`), re-checked every cycle of the descent:
 
-    soft          relative speed |v_P - v_U| under the soft limit (SPEC: 0.2 m/s)
+    soft          relative speed |v_P - v_U| under the soft limit (0.2 m/s, docs/simulation.md)
     range         r = |p_P - p_U| under the gate radius (entry) / the abort radius (descent)
     (a descent is abandoned only at `angle_abort_deg` / `link_abort_deg`: hysteresis)
     landing_angle U's heading against the landing direction (theta_L for a stationary
@@ -12,7 +12,7 @@ beyond the paper, the descent onto the deck is allowed only while every check ho
                   moving platform where a heading exists (|v_U| above
                   `min_heading_speed`), on a stationary one at entry only (the approach;
                   over the deck U is at rest)
-    link          the link angle xi against xi_d under 1 deg (SPEC 5)
+    link          the link angle xi against xi_d under 1 deg (docs/simulation.md)
     los           the LOS error rho under its tolerance: stationary platform, entry only
     fresh         every state (A, B, platform) younger than `fresh_s`: a descent is never
                   flown on a state the safety timeout would still accept but is old
@@ -43,16 +43,16 @@ CHECKS = ("soft", "range", "landing_angle", "link", "los", "fresh")
 class GateLimits:
     """Tolerances of the gate (SI units, degrees for angles)."""
 
-    soft_speed: float = 0.2  # m/s, SPEC's soft landing
+    soft_speed: float = 0.2  # m/s, the soft landing (docs/simulation.md)
     r_gate: float = 0.1  # m: descent may start inside this range
     r_abort: float = 0.3  # m: a descent is abandoned outside this range
-    angle_tol_deg: float = 1.0  # landing angle (SPEC 5)
-    link_tol_deg: float = 1.0  # link angle (SPEC 5)
+    angle_tol_deg: float = 1.0  # landing angle
+    link_tol_deg: float = 1.0  # link angle
     los_tol_deg: float = 0.5  # LOS error, stationary
     fresh_s: float = 0.2  # s: every state younger than this
     entry_margin: float = 0.8  # entry needs v_rel < entry_margin * soft_speed
     # a descent is abandoned at these (hysteresis): the link controller's limit cycle
-    # (SPEC: about +-0.8 deg; measured over a 20 m/s platform about 2 deg, up to 3.6)
+    # (docs/errata.md: about +-0.8 deg; measured over a 20 m/s platform about 2 deg, up to 3.6)
     # would otherwise abandon every descent; the touchdown is reported against 1 deg
     angle_abort_deg: float = 2.0
     link_abort_deg: float = 5.0
@@ -313,7 +313,7 @@ class Touchdown:
 def judge_touchdown(v_rel: float, r: float, soft_speed: float, r_tol: float) -> Touchdown:
     """A touchdown is soft when the relative speed the vehicles measured at contact is
     under the soft limit; a hard one is a failure in every report, never "complete".
-    The range is reported (and judged against `r_tol` by the caller's SPEC check)."""
+    The range is reported (and judged against `r_tol` by the caller)."""
     soft = math.isfinite(v_rel) and v_rel < soft_speed
     why = (
         ""

@@ -5,7 +5,7 @@ from it acts one uplink latency after that. Over a radio link with 100 ms of jit
 way that is 0.1-0.2 s, 2-4 m of a platform at 20 m/s. This module estimates the ages
 (`ClockSync`, the MAVLink TIMESYNC exchange) and predicts each state forward by its
 horizon h = age + uplink (`predict`, constant acceleration; `predict_platform`, the
-platform's own maneuver model, SPEC section 3). Beyond `max_horizon_s` nothing is
+platform's own maneuver model, guidance/platform.py). Beyond `max_horizon_s` nothing is
 extrapolated: the state is stale (`horizon_problem`) and the caller holds.
 
 TIMESYNC (MAVLink common): we send (tc1 = 0, ts1 = t1, our clock); the vehicle answers
@@ -86,7 +86,7 @@ def predict(
 
 def maneuver_of(v: np.ndarray, a: np.ndarray, speed_cap: float = math.inf) -> Maneuver:
     """The (lateral, longitudinal) maneuver that gives acceleration `a` at velocity `v`
-    (SPEC section 3: longitudinal along v, lateral to its left); at rest: none."""
+    (guidance/platform.py: longitudinal along v, lateral to its left); at rest: none."""
     vx, vy = float(v[0]), float(v[1])
     speed = math.hypot(vx, vy)
     if speed < 1e-6:

@@ -11,10 +11,11 @@ exits 1 unless every payload was delivered. Stops everything it started, also on
 and the bridge on one connection, routing by system id (`tandem fly --link`).
 
 The paper's mission asks up to 25 m/s and 25 m/s^2 of each vehicle: the emulated vehicles
-are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 70 deg, drag SIM_KDV =
-0.2 /s, MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX = 25) and the demo says so in its output; the
-`px4` response's defaults are a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s,
-5 m/s^2), for which the preflight refuses the paper's mission, naming the parameter.
+are configured as a capable quadrotor for it (MPC_TILTMAX_AIR = 75 deg, drag SIM_KDV =
+0.2 /s, MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX = 25, the whole tilt budget planned:
+--envelope-margin 1) and the demo says so in its output; the `px4` response's defaults are
+a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s, 5 m/s^2), for which the preflight
+derates or refuses the paper's mission with the numbers (guidance/envelope.py).
 
 `--px4 DIR` flies the PX4 scenarios on real PX4 SITL (SIH) instead: `tandem_cli.px4_demo`.
 """
@@ -43,10 +44,13 @@ from tandem_cli.procs import free_port, start_emulator, start_platform
 
 STATIONARY = ("scenarios/paper-stationary.toml", "thetaL-90")
 MOVING = ("scenarios/paper-maneuvering.toml", "M1")
-VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=70", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25", "SIM_KDV=0.2")
+VEHICLE_PARAMS = ("MPC_TILTMAX_AIR=75", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25", "SIM_KDV=0.2")
 WHY_PARAMS = (
     "the paper's mission asks 25 m/s and 25 m/s^2, beyond a stock PX4 SIH quadrotor "
-    "(45 deg tilt, drag 1.0 /s: ~9.8 m/s top speed); see `tandem demo --px4` for stock vehicles"
+    "(45 deg tilt, drag 1.0 /s: 9.8 - v m/s^2 left at speed v, ~9.8 m/s top speed; it flies "
+    "scenarios/px4-*.toml, ~5 m/s with 2 m/s^2 in formation); a=25 + drag 0.2 x 25 needs "
+    "the 75 deg tilt's 36.6 m/s^2, planned whole (--envelope-margin 1); see "
+    "`tandem demo --px4` for stock vehicles"
 )
 
 
@@ -66,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_mission_arguments(p)
     px4_demo.add_arguments(p)
-    p.set_defaults(func=run, altitude=5.0)
+    p.set_defaults(func=run, altitude=5.0, envelope_margin=1.0)
 
 
 def add_one_link_argument(p: argparse.ArgumentParser) -> None:

@@ -59,9 +59,17 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--streams",
         choices=("all", "minimal"),
-        default="all",
+        default=None,
         help="telemetry asked of the vehicles: all their default streams, or only what the "
-        "mission uses (minimal: for a telemetry radio)",
+        "mission uses (minimal: for a telemetry radio; the default in lockstep, where every "
+        "frame decoded is wall time: tandem demo 1.45x faster measured; else all)",
+    )
+    p.add_argument(
+        "--trigger",
+        choices=("telemetry", "tick"),
+        default="telemetry",
+        help="real time: start each cycle when both vehicles' newest positions are in "
+        "(telemetry; the tick as fallback) or on the clock's tick",
     )
     p.add_argument(
         "--setpoint-rate",
@@ -129,6 +137,27 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="use states as received (no TIMESYNC ages, no prediction to the setpoint)",
     )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
+    p.add_argument(
+        "--keeper",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="track mode: formation keeping (reference closed on the measured formation, link "
+        "feedback, drag feed-forward); auto = on unless the vehicles are the emulator",
+    )
+    p.add_argument(
+        "--gnss-correction",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="correct each vehicle's estimate by its raw GNSS fix (GPS_RAW_INT); auto = on "
+        "unless the vehicles are the emulator",
+    )
+    p.add_argument(
+        "--envelope-margin",
+        type=float,
+        default=0.7,
+        help="share of the vehicles' lateral acceleration (tilt, drag) a mission may plan "
+        "with; beyond it v_max and a_max are derated",
+    )
     p.add_argument(
         "--set-failsafe-hold",
         action="store_true",
@@ -267,6 +296,14 @@ def open_links(
     )
 
 
+def _streams(args: argparse.Namespace, radio: bool, lockstep: bool) -> str:
+    """--streams, else minimal for a radio or in lockstep, else all."""
+    given = getattr(args, "streams", None)
+    if given is not None:
+        return str(given)
+    return "minimal" if radio or lockstep else "all"
+
+
 def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> MissionConfig:
     if args.t_max is not None:
         case = replace(case, sim=replace(case.sim, t_max=args.t_max))
@@ -276,7 +313,8 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "setpoint_mode": args.setpoint_mode,
         "rate_hz": args.rate,
         "setpoint_rate_hz": RADIO_RATE_HZ if radio else getattr(args, "setpoint_rate", None),
-        "streams": "minimal" if radio else getattr(args, "streams", "all"),
+        "streams": _streams(args, radio, over.get("lockstep", getattr(args, "lockstep", False))),
+        "trigger": getattr(args, "trigger", "telemetry"),
         "altitude_m": args.altitude,
         "end": args.end,
         "lockstep": getattr(args, "lockstep", False),
@@ -292,6 +330,9 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "gate_budget_s": args.gate_budget,
         "latency_compensation": not args.no_latency_compensation,
         "set_failsafe_hold": args.set_failsafe_hold,
+        "keeper": getattr(args, "keeper", "auto"),
+        "gnss_correction": getattr(args, "gnss_correction", "auto"),
+        "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)
     return MissionConfig(**kw)

@@ -8,8 +8,8 @@ simulated platform on the mission clock, the bridge's `Mission` flying the whole
 
     delivered  softly (relative speed the vehicles measured at contact under the
                scenario's soft speed) and landed on the platform, disarmed; `spec` says
-               whether every SPEC tolerance (landing angle, link angle, LOS, touchdown
-               range) held too
+               whether every tolerance of docs/simulation.md (landing angle, link angle,
+               LOS, touchdown range) held too
     held       not delivered, but it ended in a commanded hold (reason given): a safety
                stop, or the terminal gate giving up after its attempts (go-arounds)
     failed     anything else: a hard touchdown (never "complete"), an exception, a hold
@@ -68,8 +68,10 @@ MISSIONS = (
 )
 FAST_CELLS = ((0.0, 0.0, False), (0.10, 50.0, True))
 LOCKSTEP_TIMEOUT_S = 0.05
+# the demo's capable vehicles (tandem_cli/cmd_demo.py): 25 m/s^2 + 0.2 x 25 m/s of drag
+# needs the 75 deg tilt's 36.6 m/s^2, planned whole (envelope_margin 1)
 VEHICLE_PARAMS = {
-    "MPC_TILTMAX_AIR": 70.0,
+    "MPC_TILTMAX_AIR": 75.0,
     "MPC_XY_VEL_MAX": 25.0,
     "MPC_ACC_HOR_MAX": 25.0,
     "SIM_KDV": 0.2,
@@ -182,7 +184,7 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     _pub = PlatformPublisher(pub_s, Profile.from_case(case), "tandem/platform/state", 50.0,
                              "tandem/clock")  # fmt: skip
     feed = PlatformFeed(bridge_s)
-    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0)
+    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0, envelope_margin=1.0)
     t0 = time.monotonic()
     try:
         for r in relays:
@@ -207,7 +209,9 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     safe = all(ok for ok, _ in ends)
     landed = oc.state == "DONE" and all(w == "landed, disarmed" for _, w in ends)
     if safe and landed and s.get("soft") and not s.get("hard_landing"):
-        result = "delivered"  # softly; `spec` says whether inside the SPEC tolerances
+        result = (
+            "delivered"  # softly; `spec` says whether inside the tolerances of docs/simulation.md
+        )
     elif safe and oc.state in ("HOLD", "ABORTED") and s.get("safety"):
         result = "held"
     else:
@@ -339,7 +343,7 @@ def markdown_cells(agg: list[dict[str, Any]]) -> str:
     """The multi-seed table: one line per cell and mission."""
     head = (
         "| loss | jitter [ms] | dup+reorder | case | runs | delivered | rate [95 % CI] | "
-        "SPEC | held | hard | worst touchdown [m/s] | go-arounds | not delivered: why |\n"
+        "in tolerance | held | hard | worst touchdown [m/s] | go-arounds | not delivered: why |\n"
         "|---:|---:|:---:|:---|---:|---:|:---|---:|---:|---:|---:|---:|:---|\n"
     )
     lines = []
@@ -367,7 +371,7 @@ def _f(x: Any, fmt: str) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One line per cell and mission: outcome, landing errors, time to land."""
     head = (
-        "| loss | jitter [ms] | dup+reorder | case | seed | result | SPEC | t_land [s] | r [m] | "
+        "| loss | jitter [ms] | dup+reorder | case | seed | result | in tolerance | t_land [s] | r [m] | "
         "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | go-arounds | "
         "wall [s] | reason |\n"
         "|---:|---:|:---:|:---|---:|:---|:---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
