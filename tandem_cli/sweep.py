@@ -371,8 +371,8 @@ def _f(x: Any, fmt: str) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One line per cell and mission: outcome, landing errors, time to land."""
     head = (
-        "| loss | jitter [ms] | dup+reorder | case | seed | result | in tolerance | t_land [s] | r [m] | "
-        "v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | go-arounds | "
+        "| loss | jitter [ms] | dup+reorder | case | seed | result | in tolerance | t_land [s] | "
+        "r [m] | v_rel [m/s] | angle err [deg] | link err [deg] | touchdown [m] | go-arounds | "
         "wall [s] | reason |\n"
         "|---:|---:|:---:|:---|---:|:---|:---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|\n"
     )
