@@ -308,9 +308,9 @@ def _table(r: dict[str, Any]) -> str:
             f"1-worker throughput -> {'met' if t['dask_scaling_met'] else 'NOT met'}"
         )
     lines.append(
-        f"target batch run-step at 10k <= step/20: ratio {t['step_over_batch_10k']:.1f} "
-        f"(Guidance.step / simulator run-step), {t['decide_over_batch_10k']:.1f} "
-        f"(decide 0-d / decide per run) -> "
+        f"target batch run-step at 10k <= step/20: ratio {t['decide_over_batch_10k']:.1f} "
+        f"(decide 0-d / decide per run; Guidance.step / simulator run-step "
+        f"{t['step_over_batch_10k']:.1f}) -> "
         f"{'met' if t['batch_ratio_met'] else 'NOT met'}"
     )
     return "\n".join(lines)
@@ -373,7 +373,9 @@ def main(argv: list[str] | None = None) -> int:
         / big["sim_per_run_step_us"],
         "decide_over_batch_10k": r["single_step"]["decide_0d"]["mean_us"]
         / big["decide_per_run_us"],
-        "batch_ratio_met": r["single_step"]["Guidance.step"]["mean_us"] / big["sim_per_run_step_us"]
+        # the same function (decide) on one state and per run of a batch: Guidance.step
+        # no longer runs decide (guidance.scalar_step), so it is no yardstick for batching
+        "batch_ratio_met": r["single_step"]["decide_0d"]["mean_us"] / big["decide_per_run_us"]
         >= 20.0,
     }
     if pre == "dask":
