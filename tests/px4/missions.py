@@ -130,16 +130,18 @@ def fly_case(
     out: Path,
     extra: tuple[str, ...] = (),
     during: Any = None,
+    link_args: tuple[str, ...] | None = None,
 ) -> Flight:
     """`tandem fly` (a subprocess: the truth reader here keeps its own timing) against the
-    two started vehicles, the platform publisher beside it; `during(out)` runs meanwhile."""
+    two started vehicles, the platform publisher beside it; `during(out)` runs meanwhile.
+    `link_args` replace `--a`/`--b` (e.g. `--link URL --a-sysid N --b-sysid M`)."""
     case = load_scenario(scenario).case(case_name)
     pa, pb = sitl.ports(0), sitl.ports(1)
     zp, rp = free_tcp_port(), free_tcp_port()
     argv = [
         sys.executable, "-m", "tandem_cli.cli", "fly", "--scenario", scenario, "--case",
-        case_name, "--a", f"udpin:127.0.0.1:{pa.offboard_target}",
-        "--b", f"udpin:127.0.0.1:{pb.offboard_target}", "--mode", "track",
+        case_name, *(link_args or ("--a", f"udpin:127.0.0.1:{pa.offboard_target}",
+        "--b", f"udpin:127.0.0.1:{pb.offboard_target}")), "--mode", "track",
         "--zenoh-listen", f"tcp/127.0.0.1:{zp}", "--out", str(out), "--no-rrd",
         "--set-failsafe-hold", "--telemetry-timeout", "1.5", "--platform-timeout", "1.5",
         *extra,
