@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# a PX4 SITL build for the PX4 parts of make bench (the tests find it themselves)
+PX4_SITL ?= $(abspath $(wildcard ../shared/px4-sitl))
 
 .PHONY: demo test bench results lint format clean venv
 
@@ -21,7 +23,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python -m benchmarks
+	TANDEM_PX4_SITL=$${TANDEM_PX4_SITL:-$(PX4_SITL)} $(BIN)/python -m benchmarks
 	$(BIN)/python -m sim_autopilot.bench
 	$(BIN)/python -m benchmarks.fuzz --target emulator --frames 100000
 	$(BIN)/python -m benchmarks.fuzz --target bridge --frames 100000

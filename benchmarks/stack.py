@@ -9,8 +9,8 @@
 * PX4 SIH: two PX4 SITL instances (6 and 7: other work on this machine uses the low ones)
   at rest at increasing `--speed-factor`: sim seconds per wall second from their ground
   truth; the best stable factor is the highest whose measured speed is within 10 % of it.
-  Skipped, saying so, where the PX4 build is absent (TANDEM_PX4_SITL, else
-  ../shared/px4-sitl beside the repository).
+  Skipped, saying so, where no PX4 build is named (TANDEM_PX4_SITL; `make bench` sets it
+  to the shared build beside the repository where there is one).
 """
 
 from __future__ import annotations
@@ -125,7 +125,9 @@ def realtime(
 
 def px4_root() -> Path | None:
     env = os.environ.get("TANDEM_PX4_SITL")
-    p = Path(env) if env else ROOT.parent / "shared" / "px4-sitl"
+    if not env:
+        return None
+    p = Path(env)
     return p if (p / "px4-sitl").exists() else None
 
 
@@ -133,7 +135,7 @@ def px4_sih_speed() -> dict[str, Any]:
     """Sim seconds per wall second of two PX4 SIH instances at rest, per speed factor."""
     root = px4_root()
     if root is None:
-        return {"skipped": "no PX4 SITL build (TANDEM_PX4_SITL or ../shared/px4-sitl)"}
+        return {"skipped": "no PX4 SITL build (set TANDEM_PX4_SITL to one)"}
     from sim_autopilot.geo import DEFAULT_ORIGIN
     from sim_autopilot.px4_sitl import Px4Sitl, place_formation
 

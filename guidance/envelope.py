@@ -1,6 +1,6 @@
 """What a multirotor can really fly: the achievable horizontal envelope (beyond the paper).
 
-The paper's limits (SPEC section 4, `guidance.limits.Limits`) are a speed v_max and an
+The paper's limits (docs/limits.md, `guidance.limits.Limits`) are a speed v_max and an
 acceleration a_max per vehicle. An autopilot's configured limits (PX4 MPC_XY_VEL_MAX,
 MPC_ACC_HOR_MAX) say nothing about what the airframe can do: a multirotor tilted to its
 limit tilt_max has g tan(tilt_max) of horizontal acceleration, and linear drag k (drag
