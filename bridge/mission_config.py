@@ -43,6 +43,9 @@ class MissionConfig:
     ceiling_m: float = 120.0
     r_terminal_m: float | None = None  # default: the scenario's landing radius
     los_terminal_deg: float = 0.5
+    # the gate's landing- and link-angle tolerance (docs/simulation.md: 1 deg; real vehicles
+    # with GNSS noise are judged at 2 deg, docs/formation.md)
+    gate_angle_deg: float = ANGLE_TOL_DEG
     connect_timeout_s: float = 10.0
     reanchor_m: float = 3.0
     # track mode: the guidance closes its loop on the formation reference ("reference":
@@ -131,6 +134,8 @@ class MissionConfig:
             "platform_max_speed_mps",
             "platform_max_accel_mps2",
             "link_tolerance_m",
+            "los_terminal_deg",
+            "gate_angle_deg",
             "geofence_m",
             "ceiling_m",
             "gate_budget_s",
@@ -183,8 +188,8 @@ class MissionConfig:
             soft_speed=self.case.sim.soft_speed,
             r_gate=self.gate_r_m,
             r_abort=self.gate_abort_r_m,
-            angle_tol_deg=ANGLE_TOL_DEG,
-            link_tol_deg=ANGLE_TOL_DEG,
+            angle_tol_deg=self.gate_angle_deg,
+            link_tol_deg=self.gate_angle_deg,
             los_tol_deg=self.los_terminal_deg,
             fresh_s=self.gate_fresh_s,
         )

@@ -92,6 +92,10 @@ OBL_ACTIONS = {
 }
 
 
+GNSS_HZ = 10.0  # GPS_RAW_INT rate for the GNSS correction
+GNSS_RADIO_HZ = 2.0  # the same over a real radio (minimal streams)
+
+
 @dataclass
 class Outcome:
     state: str
@@ -461,7 +465,10 @@ class Mission:
                 link, self.cfg.telemetry_rate_hz, self.cfg.streams, self.cfg.lockstep, self._stream
             )
             if self._gnss_on:  # the raw fixes for guidance.gnss (also with "minimal")
-                link.set_message_interval(24, 10.0, tick=self._stream)  # GPS_RAW_INT
+                # 10 Hz, or 2 Hz with "minimal" streams: a 57,600 baud radio has no room for
+                # 2 x 10 Hz of fixes beside the setpoints (docs/one-link.md)
+                gnss_hz = GNSS_RADIO_HZ if self.cfg.streams == "minimal" else GNSS_HZ
+                link.set_message_interval(24, gnss_hz, tick=self._stream)  # GPS_RAW_INT
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -992,7 +999,9 @@ class Mission:
                 return
             # the guidance delivered: the gate's first judgement (reported), then this
             # same cycle flies the terminal phase, descending only while the gate allows
-            self.gate = judge_delivery(case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference)
+            self.gate = judge_delivery(
+                case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference, cfg.gate_angle_deg
+            )
             self._approach = (self.gate["landing_angle_error_deg"], self.gate["los_error_deg"])
             self._goto(
                 st.TERMINAL,

@@ -42,7 +42,7 @@ TOUCH_HEIGHT_M = 0.02  # the lower UAV this close to the deck is on it
 
 def judge_delivery(
     case: Case, los_terminal_deg: float, t: float, f: Formation, guided: Formation,
-    eng: Engagement, reference: FormationReference | None,
+    eng: Engagement, reference: FormationReference | None, angle_tol_deg: float = ANGLE_TOL_DEG,
 ) -> dict[str, Any]:  # fmt: skip
     """The gate: every check and the numbers behind it (`f` measured, `guided` and `eng` the
     formation the guidance closed its loop on)."""
@@ -56,8 +56,8 @@ def judge_delivery(
     los_err = math.degrees(eng.rho) if case.kind == "stationary" else None
     checks = {
         "soft": v_rel < case.sim.soft_speed,
-        "landing_angle": abs(angle_err) < ANGLE_TOL_DEG,
-        "link": abs(link_err) < ANGLE_TOL_DEG,
+        "landing_angle": abs(angle_err) < angle_tol_deg,
+        "link": abs(link_err) < angle_tol_deg,
         "los": los_err is None or abs(los_err) < los_terminal_deg,
     }
     return {

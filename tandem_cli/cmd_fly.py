@@ -120,6 +120,18 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="range at which the delivery is made [m] (default: scenario r_land)",
     )
     p.add_argument(
+        "--gate-angle-tol",
+        type=float,
+        default=1.0,
+        help="the gate's landing- and link-angle tolerance [deg] (2 for real vehicles)",
+    )
+    p.add_argument(
+        "--los-tol",
+        type=float,
+        default=0.5,
+        help="the gate's LOS tolerance on a stationary platform [deg]",
+    )
+    p.add_argument(
         "--max-attempts",
         type=int,
         default=3,
@@ -326,6 +338,8 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "link_tolerance_m": args.link_tolerance,
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
+        "gate_angle_deg": args.gate_angle_tol,
+        "los_terminal_deg": args.los_tol,
         "max_attempts": args.max_attempts,
         "gate_budget_s": args.gate_budget,
         "latency_compensation": not args.no_latency_compensation,

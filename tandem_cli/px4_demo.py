@@ -30,7 +30,7 @@ import socket
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -159,12 +159,24 @@ def _entered(outcome: Outcome, state: str) -> float | None:
     return None
 
 
+PX4_GATE_DEG = 2.0  # the gate's angle tolerances on real vehicles (issue 11's targets)
+
+
 def fly_px4(
     args: argparse.Namespace, scenario: str, case_name: str, out: Path, log: Any = print
 ) -> tuple[Outcome, TruthReport]:
     """One mission on two fresh PX4 SIH instances; everything stopped after."""
     case = load_case(scenario, case_name, args.law)
     cfg = mission_config(args, case, lockstep=False)
+    # real vehicles are judged at 2 deg (landing, link and LOS angle; docs/formation.md):
+    # GNSS noise alone moves the measured angles by tenths of a degree at delivery range
+    cfg = replace(
+        cfg,
+        gate_angle_deg=max(cfg.gate_angle_deg, PX4_GATE_DEG),
+        los_terminal_deg=max(cfg.los_terminal_deg, PX4_GATE_DEG),
+    )
+    log(f"gate tolerances for real vehicles: {cfg.gate_angle_deg:g} deg (angles), "
+        f"{cfg.los_terminal_deg:g} deg (LOS)")  # fmt: skip
     origin: Origin = DEFAULT_ORIGIN
     starts = case_starts(case, args.altitude, airborne=False)
     homes = place_formation(origin, [s[0][:2] for s in starts])

@@ -123,6 +123,12 @@ class Outcome:
     returncode: int
 
 
+# the gate's tolerances for real vehicles (issue 11's targets, docs/formation.md): landing and
+# link angle within 2 deg; LOS within 2 deg (at the few centimetres of the delivery range
+# GNSS noise alone moves the measured line of sight by tenths of a degree)
+PX4_GATE = ("--gate-angle-tol", "2", "--los-tol", "2")
+
+
 def fly_case(
     sitl: Px4Sitl,
     scenario: str,
@@ -144,7 +150,7 @@ def fly_case(
         "--b", f"udpin:127.0.0.1:{pb.offboard_target}")), "--mode", "track",
         "--zenoh-listen", f"tcp/127.0.0.1:{zp}", "--out", str(out), "--no-rrd",
         "--set-failsafe-hold", "--telemetry-timeout", "1.5", "--platform-timeout", "1.5",
-        *extra,
+        *PX4_GATE, *extra,
     ]  # fmt: skip
     rec = PlatformRecorder(rp)
     t0 = time.monotonic()
