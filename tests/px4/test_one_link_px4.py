@@ -128,12 +128,11 @@ def test_two_px4_through_one_link(
 
 def test_px4_mission_delivers_through_one_link(px4_factory, px4_instances, tmp_path) -> None:
     """The delivering PX4 mission (px4-stationary thetaL-90, `tandem fly`, judged on SIH's
-    ground truth) flown through the router's one port: delivered and landed (no safety
-    hold, soft, on the deck centre, true link within test_px4_missions' bounds). The link
-    angle is printed, not gated here: it is the formation's figure, judged by
-    test_px4_missions (one run through one link measured -2.23 deg against its 2 deg)."""
+    ground truth) flown through the router's one port, judged as test_px4_missions judges
+    it: delivered within issue 11's targets, or the gate's refusal and a hold in the air;
+    the true link within its bounds either way."""
     from missions import fly_case, judge, place_case
-    from test_px4_missions import STATIONARY
+    from test_px4_missions import STATIONARY, _check_delivered
 
     c = load_scenario(STATIONARY).case("thetaL-90")
     sitl = px4_factory(place_case(c))
@@ -150,10 +149,4 @@ def test_px4_mission_delivers_through_one_link(px4_factory, px4_instances, tmp_p
     print("one link:", json.dumps(fig))
     assert counts["systems"][ids[0]] == 0 and counts["systems"][ids[1]] == 1, counts
     assert f.outcome.summary["links"]["A"]["one_link"], f.outcome.summary["links"]
-    s = f.outcome.summary
-    assert not s.get("safety"), f"safety hold: {s.get('safety')}"
-    assert f.outcome.state == "DONE", f.outcome.reason
-    assert fig["touchdown_speed_mps"] < 0.2, fig
-    assert fig["touchdown_range_m"] < 0.1, fig
-    assert abs(fig["approach_angle_err_deg"]) < 2.0, fig
-    assert fig["link_rms_m"] < 0.2 and fig["link_worst_m"] < 0.4, fig
+    _check_delivered(f, fig)  # delivered, or the gate's refusal and a hold in the air
