@@ -120,6 +120,12 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="range at which the delivery is made [m] (default: scenario r_land)",
     )
     p.add_argument(
+        "--prediction-bound",
+        type=float,
+        default=0.4,
+        help="a state predicted further ahead than this is stale: hold [s]",
+    )
+    p.add_argument(
         "--gate-angle-tol",
         type=float,
         default=1.0,
@@ -339,6 +345,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "geofence_m": args.geofence,
         "r_terminal_m": args.terminal_radius,
         "gate_angle_deg": args.gate_angle_tol,
+        "max_horizon_s": args.prediction_bound,
         "los_terminal_deg": args.los_tol,
         "max_attempts": args.max_attempts,
         "gate_budget_s": args.gate_budget,

@@ -154,7 +154,8 @@ def truth_report(
 def _entered(outcome: Outcome, state: str) -> float | None:
     """Mission time (monotonic in real time) at which the mission entered `state`."""
     for ev in outcome.summary.get("events", []):
-        if f"-> {state}:" in ev.get("text", ""):
+        text = ev.get("text", "")  # "A -> B [condition]: why" (bridge.states)
+        if f"-> {state} [" in text or f"-> {state}:" in text:
             return float(ev["t_s"])
     return None
 

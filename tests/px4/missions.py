@@ -127,6 +127,9 @@ class Outcome:
 # link angle within 2 deg; LOS within 2 deg (at the few centimetres of the delivery range
 # GNSS noise alone moves the measured line of sight by tenths of a degree)
 PX4_GATE = ("--gate-angle-tol", "2", "--los-tol", "2")
+# a loaded test machine stalls the bridge for up to ~1.5 s (the telemetry timeout below):
+# the prediction bound follows it, so a stall ends in the telemetry hold, not a stale guess
+PX4_STALL = ("--prediction-bound", "1.5")
 
 
 def fly_case(
@@ -150,7 +153,7 @@ def fly_case(
         "--b", f"udpin:127.0.0.1:{pb.offboard_target}")), "--mode", "track",
         "--zenoh-listen", f"tcp/127.0.0.1:{zp}", "--out", str(out), "--no-rrd",
         "--set-failsafe-hold", "--telemetry-timeout", "1.5", "--platform-timeout", "1.5",
-        *PX4_GATE, *extra,
+        *PX4_GATE, *PX4_STALL, *extra,
     ]  # fmt: skip
     rec = PlatformRecorder(rp)
     t0 = time.monotonic()
