@@ -101,7 +101,9 @@ LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKING_OFF, LANDING = range(5)
 # telemetry beyond mavwire.plausibility's bounds is dropped and counted
 PARAM_MAX = 2.0**31  # |value| of any PX4 parameter (INT32 range)
 MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
-CLOCK_LEAK = 1e-3  # s/s: how fast a clock-offset estimate may drift up (1000 ppm)
+# s/s: how fast a clock-offset estimate may drift up; PX4 SIH's clock ran 2.4 % slow on a
+# quiet 2-core host (guidance/latency.py), so the leak must exceed that
+CLOCK_LEAK = 0.05
 
 
 class Result(enum.Enum):

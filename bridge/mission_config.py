@@ -90,7 +90,7 @@ class MissionConfig:
     # latency compensation (guidance.latency): TIMESYNC every timesync_period_s, each
     # state predicted to the moment the setpoint acts; beyond max_horizon_s: stale, hold
     latency_compensation: bool = True
-    timesync_period_s: float = 1.0
+    timesync_period_s: float = 0.5  # a 16-answer window: 8 s of the clocks' drift
     max_horizon_s: float = 0.4
 
     def __post_init__(self) -> None:

@@ -290,7 +290,7 @@ class Mission:
         t_sample = [link.sample_time_s() for link in self.links]
         newest = max((t for t in t_sample if t is not None), default=0.0)
         for link in self.links:
-            est = link.sync.estimate() if self.cfg.latency_compensation else None
+            est = link.sync.estimate(self.clock_ns()) if self.cfg.latency_compensation else None
             if est is None or link.kin is None:
                 if self.cfg.lockstep:
                     ages[link.name] = self.telemetry_age(link)
@@ -333,12 +333,13 @@ class Mission:
         """The estimated one-way latencies (TIMESYNC) and the ages/horizons flown on."""
         out: dict[str, Any] = {"compensation": self.cfg.latency_compensation}
         for link in self.links:
-            est = link.sync.estimate()
+            est = link.sync.estimate(self.clock_ns())
             used = self._lat_used.get(link.name, (None, None))
             out[link.name] = {
                 "one_way_s": est.one_way_s if est else None,
                 "rtt_s": est.rtt_s if est else None,
                 "clock_offset_s": est.offset_s if est else None,
+                "clock_skew": est.skew if est else None,  # vehicle s per our s, minus 1
                 "exchanges": est.n if est else 0,
                 # what the prediction used (lockstep: less one step of quantization)
                 "clock_offset_used_s": used[0],

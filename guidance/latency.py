@@ -11,8 +11,14 @@ extrapolated: the state is stale (`horizon_problem`) and the caller holds.
 TIMESYNC (MAVLink common): we send (tc1 = 0, ts1 = t1, our clock); the vehicle answers
 (tc1 = t2 on its clock, ts1 = t1); it reaches us at t3. Then, assuming a symmetric
 link, rtt = t3 - t1, the vehicle clock minus ours is offset = t2 - (t1 + t3) / 2 and
-the one-way latency is rtt / 2. The window's median of each is used (robust to a few
-slow exchanges). Pure: every time is an argument (ns), no clocks are read here.
+the one-way latency is rtt / 2. The window's median round trip is used (robust to a few
+slow exchanges). The two clocks need not run at the same rate: PX4 SITL with SIH steps its
+simulated clock against the host's and, measured on a quiet 2-core host, ran 0.976 s of
+vehicle time per host second (the offset drifts 24 ms every second; a loaded host slows it
+more). The offset is therefore a straight line through the window's least-delayed
+exchanges (`estimate(t)` at the asked time, its slope `skew`); a plain median over 32 s
+of such a drift was 0.38 s off, which read as a stale state and a hold. Pure: every time
+is an argument (ns), no clocks are read here.
 """
 
 from __future__ import annotations
@@ -32,9 +38,10 @@ PLATFORM_STEP_S = 0.01  # the publisher's own RK4 step
 class SyncEstimate:
     """The clock relation to one vehicle from its TIMESYNC answers."""
 
-    offset_s: float  # vehicle clock minus ours
+    offset_s: float  # vehicle clock minus ours, at the time the estimate was asked for
     rtt_s: float  # round trip
     n: int  # exchanges in the window
+    skew: float = 0.0  # d offset / dt: vehicle seconds per our second, minus 1
 
     @property
     def one_way_s(self) -> float:
@@ -42,15 +49,20 @@ class SyncEstimate:
         return 0.5 * self.rtt_s
 
 
-class ClockSync:
-    """TIMESYNC answers of one vehicle -> its clock offset and one-way latency."""
+MIN_FIT_SPAN_S = 2.0  # a slope needs exchanges at least this far apart
+MAX_SKEW = 0.5  # |skew| beyond this is not a clock, it is a fault: clamped
 
-    def __init__(self, window: int = 32, max_rtt_s: float = 2.0) -> None:
+
+class ClockSync:
+    """TIMESYNC answers of one vehicle -> its clock offset (with drift) and latency."""
+
+    def __init__(self, window: int = 16, max_rtt_s: float = 2.0) -> None:
         if window < 1:
             raise ValueError(f"window: must be >= 1 (got {window})")
         if not (math.isfinite(max_rtt_s) and max_rtt_s > 0.0):
             raise ValueError(f"max_rtt_s: must be finite and > 0 (got {max_rtt_s!r})")
         self.max_rtt_s = max_rtt_s
+        self._t_mid: deque[float] = deque(maxlen=window)  # our clock, mid-exchange (s)
         self._offsets: deque[float] = deque(maxlen=window)
         self._rtts: deque[float] = deque(maxlen=window)
         self.rejected = 0
@@ -63,17 +75,37 @@ class ClockSync:
         if not (t1_ns > 0 and t2_ns > 0 and 0.0 <= rtt <= self.max_rtt_s):
             self.rejected += 1
             return False
+        t_mid = 0.5 * (t1_ns + t3_ns) * 1e-9
+        if self._t_mid and t_mid < self._t_mid[-1]:  # our clock went back: start over
+            for q in (self._t_mid, self._offsets, self._rtts):
+                q.clear()
+        self._t_mid.append(t_mid)
         self._offsets.append((t2_ns - 0.5 * (t1_ns + t3_ns)) * 1e-9)
         self._rtts.append(rtt)
         return True
 
-    def estimate(self) -> SyncEstimate | None:
-        """The window's medians (None before the first answer)."""
+    def estimate(self, t_ns: int | None = None) -> SyncEstimate | None:
+        """The offset at our time `t_ns` (default: the newest exchange's), from a line
+        through the exchanges whose round trip is at most 1.5 x the median + 1 ms (a
+        delayed answer's offset is off by half its extra delay); the median round trip.
+        Fewer than three such exchanges, or spanning under `MIN_FIT_SPAN_S`: the median
+        offset, no drift. None before the first answer."""
         if not self._rtts:
             return None
-        return SyncEstimate(
-            float(np.median(self._offsets)), float(np.median(self._rtts)), len(self._rtts)
-        )
+        rtt = np.asarray(self._rtts)
+        med = float(np.median(rtt))
+        t = np.asarray(self._t_mid)
+        off = np.asarray(self._offsets)
+        keep = rtt <= 1.5 * med + 1e-3
+        t, off = t[keep], off[keep]
+        at = t[-1] if t_ns is None else t_ns * 1e-9
+        if len(t) < 3 or t[-1] - t[0] < MIN_FIT_SPAN_S:
+            return SyncEstimate(float(np.median(off)), med, len(rtt))
+        tc = t - t.mean()
+        skew = float(np.dot(tc, off - off.mean()) / np.dot(tc, tc))
+        skew = min(MAX_SKEW, max(-MAX_SKEW, skew))
+        offset = float(off.mean() + skew * (at - t.mean()))
+        return SyncEstimate(offset, med, len(rtt), skew)
 
 
 def predict(

@@ -16,7 +16,7 @@ import time
 import pytest
 from bridge_helpers import MANEUVERING, STATIONARY, at_time, case_of, cli_args, fly_in_process
 
-from bridge.links import SharedLink
+from bridge.links import CLOCK_LEAK, SharedLink
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from sim_autopilot.netem import Blackout, Impairments, NetemConfig
 from sim_autopilot.router import Router, VehicleSide
@@ -306,12 +306,12 @@ def test_clock_offset_ignores_queueing_and_follows_drift():
     link = SharedLink(f"udpin:127.0.0.1:{free_port()}").vehicle("A", 1)
     link._track_clock(1000, 10.0 + 0.002)  # 2 ms in flight
     link._track_clock(1050, 10.05 + 0.040)  # 40 ms in a queue
-    assert link.clock_offset_s == pytest.approx(9.002, abs=2e-4)  # leak: 1 ms/s at most
+    assert 9.002 <= link.clock_offset_s <= 9.002 + CLOCK_LEAK * 0.088 + 1e-9  # leak only
     link._track_clock(1100, 10.10 + 0.001)  # a faster one lowers it
     assert link.clock_offset_s == pytest.approx(9.001, abs=1e-9)
-    for k in range(1, 101):  # the vehicle's clock runs 0.05 % slow for 100 s
-        link._track_clock(1100 + round(k * 1000 * 0.9995), 10.10 + 0.001 + k)
-    assert link.clock_offset_s == pytest.approx(9.001 + 0.05, abs=2e-3)
+    for k in range(1, 101):  # the vehicle's clock runs 2.4 % slow (PX4 SIH) for 100 s
+        link._track_clock(1100 + round(k * 1000 * 0.976), 10.10 + 0.001 + k)
+    assert link.clock_offset_s == pytest.approx(9.001 + 2.4, abs=2e-3)
     link._track_clock(5, 200.0)  # rebooted: its clock starts again
     assert link.clock_offset_s == pytest.approx(200.0 - 0.005, abs=1e-9)
     link.close()

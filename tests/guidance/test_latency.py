@@ -61,6 +61,43 @@ def test_clock_sync_rejects_answers_that_cannot_be_ours() -> None:
         ClockSync(window=0)
 
 
+def test_clock_sync_follows_a_vehicle_clock_that_runs_slow() -> None:
+    """PX4 SIH's clock ran 0.976 s per host second: the offset drifts 24 ms/s. The
+    estimate at the asked time is a line through the window, not its (lagging) median."""
+    cs = ClockSync(window=16)
+    rng = np.random.default_rng(5)
+    rate, off0 = 0.976, -10833.9 + 0.024 * 20000.0
+
+    def vehicle_offset(t_s: float) -> float:  # vehicle clock minus ours at our time t
+        return off0 + (rate - 1.0) * t_s
+
+    for k in range(40):
+        t1 = 20000.0 + 0.5 * k
+        d = 0.0004 + rng.uniform(0.0, 0.0002)
+        slow = 0.08 if k % 7 == 3 else 0.0  # now and then an answer waits in a queue
+        t2 = t1 + d + vehicle_offset(t1 + d)
+        cs.add(round(t1 * NS), round(t2 * NS), round((t1 + 2 * d + slow) * NS))
+    t_now = 20000.0 + 0.5 * 39 + 0.3
+    est = cs.estimate(round(t_now * NS))
+    assert est is not None
+    assert est.skew == pytest.approx(rate - 1.0, abs=1e-4)
+    assert est.offset_s == pytest.approx(vehicle_offset(t_now), abs=1e-3)
+    # the median of the same window lags by half its span times the drift
+    med = float(np.median(list(cs._offsets)))
+    assert abs(med - vehicle_offset(t_now)) > 0.05
+
+
+def test_clock_sync_without_span_has_no_drift_and_starts_over_when_our_clock_restarts() -> None:
+    cs = ClockSync()
+    for k in range(3):  # 0.3 s apart: too short for a slope
+        cs.add(*_exchange(1.0 + 0.1 * k, 7.0 + 0.01 * k, 0.01, 0.01))
+    est = cs.estimate()
+    assert est is not None and est.skew == 0.0 and est.offset_s == pytest.approx(7.01)
+    cs.add(*_exchange(0.5, 3.0, 0.01, 0.01))  # earlier than the newest: a new clock
+    est = cs.estimate()
+    assert est is not None and est.n == 1 and est.offset_s == pytest.approx(3.0)
+
+
 def test_predict_is_exact_for_constant_acceleration() -> None:
     p0, v0, a = np.array([1.0, -2.0]), np.array([20.0, 3.0]), np.array([-1.5, 0.7])
     tau = 0.237
