@@ -104,6 +104,7 @@ MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
 # s/s: how fast a clock-offset estimate may drift up; PX4 SIH's clock ran 2.4 % slow on a
 # quiet 2-core host (guidance/latency.py), so the leak must exceed that
 CLOCK_LEAK = 0.05
+YAW_IGNORE = 1 << 10  # SET_POSITION_TARGET_LOCAL_NED type_mask: yaw ignored
 
 
 class Result(enum.Enum):
@@ -231,6 +232,10 @@ class AutopilotLink:
         self.home: Geodetic | None = None
         self.home_local: np.ndarray | None = None
         self.global_alt_m: float | None = None
+        # heading: the vehicle's yaw (ATTITUDE, rad) and the one every setpoint holds
+        # (None: yaw ignored, PX4 then holds no heading; docs/px4-calibration.md)
+        self.yaw_rad: float | None = None
+        self.hold_yaw_rad: float | None = None
         self.last_t_boot_ms = 0
         self.link_force_n: float | None = None
         self.statustext: list[str] = []
@@ -454,6 +459,9 @@ class AutopilotLink:
                 self.home, self.home_local = home, home_local
                 if self.origin is None:
                     self.origin, self.origin_source = origin, "HOME_POSITION"
+        elif mtype == "ATTITUDE":
+            if math.isfinite(msg.yaw) and abs(msg.yaw) <= 2.0 * math.pi:
+                self.yaw_rad = float(msg.yaw)
         elif mtype == "GLOBAL_POSITION_INT":
             self.global_alt_m = msg.alt * 1e-3
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
@@ -529,12 +537,15 @@ class AutopilotLink:
         if self.sysid is None or not sp.is_finite():
             return False
         p, v, a = sp.pos, sp.vel, sp.acc
+        mask, yaw = sp.type_mask, sp.yaw
+        if self.hold_yaw_rad is not None and mask & YAW_IGNORE:
+            mask, yaw = mask & ~YAW_IGNORE, self.hold_yaw_rad  # hold the heading
         self._tx().set_position_target_local_ned_send(
             int(t_boot_ms) & 0xFFFFFFFF,
             self.sysid,
             1,
             mavlink.MAV_FRAME_LOCAL_NED,
-            sp.type_mask,
+            mask,
             float(p[0]),
             float(p[1]),
             float(p[2]),
@@ -544,7 +555,7 @@ class AutopilotLink:
             float(a[0]),
             float(a[1]),
             float(a[2]),
-            float(sp.yaw),
+            float(yaw),
             float(sp.yaw_rate),
         )
         return True
@@ -676,6 +687,18 @@ class AutopilotLink:
             if self._wait(lambda: name in self._params, timeout / 3, tick):
                 ok = abs(self._params[name] - value) <= 1e-6 * max(1.0, abs(value))
                 return Result.SUCCESS if ok else Result.DENIED
+        return Result.TIMEOUT
+
+    def resolve_heading(self, timeout: float, tick: Callable[[], None] | None = None) -> Result:
+        """The vehicle's heading now (ATTITUDE, asked for once), to be held."""
+        self.yaw_rad = None
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.send_command(
+                mavlink.MAV_CMD_REQUEST_MESSAGE, (float(mavlink.MAVLINK_MSG_ID_ATTITUDE),)
+            )
+            if self._wait(lambda: self.yaw_rad is not None, 0.5, tick):
+                return Result.SUCCESS
         return Result.TIMEOUT
 
     def resolve_origin(self, timeout: float, tick: Callable[[], None] | None = None) -> Result:

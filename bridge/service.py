@@ -70,15 +70,24 @@ from bridge.mission_config import TRIGGERS, MissionConfig
 from bridge.platform import PlatformFeed, SimClock, finite_state
 from bridge.recorder import Recorder
 from bridge.safety import EndHold, GateHold, SafetyStop
-from bridge.terminal import contact, delivery_text, gated_step, judge_delivery, press_target
+from bridge.terminal import (
+    DECK_MARGIN_M,
+    LAND_MPS,
+    contact,
+    delivery_text,
+    gated_step,
+    judge_delivery,
+    press_target,
+)
 from guidance.controller import Guidance
 from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
-from guidance.gate import GIVE_UP, TerminalGate
+from guidance.gate import DESCEND, GIVE_UP, ApproachWindow, ContactWatch, TerminalGate
 from guidance.gnss import GnssCorrection, at_time
 from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
+TAKEOFF_SETTLE_S = 3.0  # at the mission altitude this long: guidance starts
 LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
@@ -171,7 +180,20 @@ class Mission:
         self.terminal_info: dict[str, Any] = self.cycle.info
         self.tgate = TerminalGate(cfg.max_attempts, cfg.gate_budget_s)
         self.touchdown: dict[str, Any] | None = None
+        # each vehicle's contact with the deck (guidance.gate.ContactWatch), the raw
+        # formation at the first contact and where each touched (the press targets)
+        self.contacts = {link.name: ContactWatch() for link in self.links}
+        self._first_contact: Formation | None = None
+        self._touched_at: dict[str, np.ndarray] = {}
+        # the landing after it: each vehicle's settle watch, descent reference, press point
+        self._settled: dict[str, ContactWatch] = {}
+        self._land_ref: dict[str, float] = {}
+        self._pressed: dict[str, np.ndarray] = {}
         self._approach: tuple[float | None, float | None] = (None, None)  # at delivery (deg)
+        # a stationary platform's final approach, judged over its last 1.2 m where the
+        # states are GNSS estimates (at delivery range their heading and LOS are noise);
+        # with exact states (the emulator) the guided formation's at delivery
+        self._approach_window = ApproachWindow()
         self.terminal_hist: dict[str, list[float]] = {}
         # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
         # horizons, their history (summary), the raw (unpredicted) samples
@@ -196,6 +218,7 @@ class Mission:
         self._held_pair: tuple[Any, Any] | None = None
         self._sampled: dict[str, Any] = {}  # lockstep radio: the sample in use per vehicle
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
+        self._at_altitude_s: float | None = None
         self._land_started = 0.0
         self._lockstep_missed = False
         self._cycle_dt = cfg.dt  # time the current cycle covers (lockstep: steps x dt)
@@ -481,6 +504,15 @@ class Mission:
                 f"{link.name}: origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m "
                 f"({link.origin_source})"
             )
+            # every setpoint holds the heading the vehicle has now: with yaw ignored PX4
+            # holds none, its heading and EKF2's heading estimate wander, and it tracks
+            # in a rotated frame (docs/px4-calibration.md)
+            if link.resolve_heading(2.0, tick=self._stream) is Result.SUCCESS:
+                assert link.yaw_rad is not None
+                link.hold_yaw_rad = link.yaw_rad
+                self._event(f"{link.name}: holding heading {math.degrees(link.yaw_rad):.1f} deg")
+            else:
+                self._event(f"{link.name}: no ATTITUDE within 2 s: yaw left to the vehicle", "WARN")
         assert self.a.origin is not None and self.b.origin is not None
         self.frame = CommonFrame(self.a.origin)
         self.cycle.bind(self.frame, self.a.origin, self.b.origin)
@@ -888,7 +920,7 @@ class Mission:
                 if self.t_engage_s is not None:
                     _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
             elif self.state == st.LAND:
-                self._land_cycle(pa, pb, pp, vp)
+                self._land_cycle(pa, va, pb, vb)
             self._tlog.flush()
             timer.lap("telemetry_log")
             if cfg.lockstep:  # the next step's clock now: its platform state comes back
@@ -965,12 +997,23 @@ class Mission:
                     v_down, gb.vel_offset,
                 ),
             )  # fmt: skip
-        ok = all(abs(p[2] - target_down) < 0.15 for p in (pa, pb))
+        # at the altitude and calm; PX4 SIH's EKF2 velocity estimates wander by 0.2-0.7
+        # m/s at hover (measured), so "calm" is under 0.5 m/s, and after TAKEOFF_SETTLE_S at
+        # the altitude the guidance starts whatever the estimates say
+        ok = all(abs(p[2] - target_down) < 0.25 for p in (pa, pb))
         still = all(
-            link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.2
+            link.kin is not None and float(np.linalg.norm(link.kin.vel)) < 0.5
             for link in self.links
         )
-        if self.down_ref <= target_down and ok and still:
+        if self.down_ref > target_down or not ok:
+            self._at_altitude_s = None
+        elif self._at_altitude_s is None:
+            self._at_altitude_s = self.now_s()
+        settled = (
+            self._at_altitude_s is not None
+            and self.now_s() - self._at_altitude_s >= TAKEOFF_SETTLE_S
+        )
+        if self.down_ref <= target_down and ok and (still or settled):
             self._goto(st.GUIDANCE, "at_altitude", f"both at {-target_down:.1f} m")
             self.t_engage_s = self.now_s()
 
@@ -985,6 +1028,8 @@ class Mission:
         self._notes()
         if self.state == st.GUIDANCE:
             eng = engagement(g, case.theta_d)
+            if case.kind == "stationary":
+                self._approach_window.add(f.p_u, f.xp)
             if eng.r >= cfg.r_terminal:
                 self.stages.lap("state")
                 out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
@@ -1001,8 +1046,9 @@ class Mission:
             # the guidance delivered: the gate's first judgement (reported), then this
             # same cycle flies the terminal phase, descending only while the gate allows
             self.gate = judge_delivery(
-                case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference, cfg.gate_angle_deg
-            )
+                case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference, cfg.gate_angle_deg,
+                self._approach_window.judged(case.theta_d) if self._gnss_on else None,
+            )  # fmt: skip
             self._approach = (self.gate["landing_angle_error_deg"], self.gate["los_error_deg"])
             self._goto(
                 st.TERMINAL,
@@ -1032,33 +1078,42 @@ class Mission:
         self._check_contact(t, float(m.pp[2]))
 
     def _check_contact(self, t: float, deck: float) -> None:
-        """Contact with the deck, judged on what the vehicles measured at contact: their
-        raw samples (not predictions) against the platform at the same instant."""
+        """Contact with the deck, vehicle by vehicle (guidance.gate.ContactWatch, on the
+        raw samples, not predictions); the touchdown once both are on it, judged at the
+        first contact on what the vehicles measured (against the platform at the same
+        instant) and on the faster of their descents onto the deck."""
         assert self._raw is not None
+        if self.tgate.phase != DESCEND:  # contacts count within one descent
+            if any(c.in_contact for c in self.contacts.values()):
+                self.contacts = {link.name: ContactWatch() for link in self.links}
+                self._first_contact, self._touched_at = None, {}
+            return
         pa, va, pb, vb = self._raw
-        on_ground = all(link.landed_state == ON_GROUND for link in self.links)
-        if not (on_ground or min(deck - float(pa[2]), deck - float(pb[2])) < 0.05):
+        raw = Formation.measured(
+            Measured(pa, va, pb, vb, *self._platform_now()), self.case.link.sigma
+        )
+        for link, p, v in ((self.a, pa, va), (self.b, pb, vb)):
+            w = self.contacts[link.name]
+            was = w.in_contact
+            w.update(
+                t, deck - float(p[2]), float(v[2]), self.down_ref - float(p[2]),
+                link.landed_state == ON_GROUND,
+            )  # fmt: skip
+            if w.in_contact and not was:
+                self._touched_at[link.name] = np.array(p, dtype=float)
+                self._event(
+                    f"{link.name}: on the deck ({w.how}; descending "
+                    f"{w.vz_contact_mps:.2f} m/s before)"
+                )
+                if self._first_contact is None:
+                    self._first_contact = raw
+        if not all(c.in_contact for c in self.contacts.values()):
             return
-        if self._platform_msg is not None:
-            # the platform's message predicted (or taken back) to the samples' instant
-            tau = self.horizons.get("platform", 0.0) - 0.5 * (
-                self.horizons.get("A", 0.0) + self.horizons.get("B", 0.0)
-            )
-            mp, mv, ma = self._platform_msg
-            if tau >= 0.0:
-                ppc, pvc, pac = predict_platform(mp, mv, ma, tau)
-            else:
-                ppc, pvc = predict(mp, mv, ma, tau)
-                pac = ma
-        else:
-            ppc, pvc, pac = np.zeros(3), np.zeros(3), np.zeros(3)
-        raw = Formation.measured(Measured(pa, va, pb, vb, ppc, pvc, pac), self.case.link.sigma)
+        assert self._first_contact is not None
         td = contact(
-            self.case, raw, deck, (float(pa[2]), float(pb[2])), on_ground,
-            len(self.tgate.attempts), t,
+            self.case, self._first_contact, raw, deck, (float(pa[2]), float(pb[2])),
+            max(c.vz_contact_mps for c in self.contacts.values()), len(self.tgate.attempts), t,
         )  # fmt: skip
-        if td is None:
-            return
         self.touchdown = td
         self.tgate.contact(t)
         self.terminal_info.update(
@@ -1072,8 +1127,8 @@ class Mission:
         checks["touchdown_range"], checks["touchdown_soft"] = td["on_deck"], td["soft"]
         self.gate["delivered"] = bool(self.gate.get("delivered")) and td["on_deck"] and td["soft"]
         words = (
-            f"range {td['range_m']:.3f} m, v_rel {td['v_rel_mps']:.3f} m/s at contact, "
-            f"height {td['height_m']:.2f} m"
+            f"range {td['range_m']:.3f} m, v_rel {td['v_rel_mps']:.3f} m/s, descending "
+            f"{td['v_down_mps']:.2f} m/s at contact"
         )
         if td["soft"]:
             self._goto(st.LAND, "on_deck", f"on the deck ({words}): disarming")
@@ -1082,24 +1137,59 @@ class Mission:
             self._goto(st.LAND, "on_deck", f"on the deck HARD ({td['reason']}; {words}): disarming")
         self._land_started = self.now_s()
 
-    def _land_cycle(self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray, vp: np.ndarray) -> None:
+    def _platform_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The platform's message predicted (or taken back) to the raw samples' instant."""
+        if self._platform_msg is None:
+            return np.zeros(3), np.zeros(3), np.zeros(3)
+        tau = self.horizons.get("platform", 0.0) - 0.5 * (
+            self.horizons.get("A", 0.0) + self.horizons.get("B", 0.0)
+        )
+        mp, mv, ma = self._platform_msg
+        if tau >= 0.0:
+            return predict_platform(mp, mv, ma, tau)
+        pp, pv = predict(mp, mv, ma, tau)
+        return pp, pv, ma
+
+    def _land_cycle(self, pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarray) -> None:
+        """On the deck (touchdown judged): each vehicle goes on down at the landing speed
+        until it has stopped (a deck lower than its altitude says: `ContactWatch`), then
+        is pressed onto it and disarmed."""
         if all(not link.armed for link in self.links):
             self._goto(st.DONE, "disarmed", "both disarmed on the deck")
             return
         assert self.frame is not None
-        for link, p in ((self.a, pa), (self.b, pb)):
-            if link.armed:  # keep it pressed onto the deck while the disarm is acknowledged
-                target = self._veh(link, press_target(p, float(pp[2])))
-                # a descent-rate feed-forward too: PX4's land detector sees ground contact
-                # only while the vertical velocity setpoint asks a descent of at least
-                # 0.9 MPC_LAND_SPEED (0.63 m/s); pressed by a position alone PX4 stays "in
-                # air" and refuses the disarm (measured on PX4 SIH)
+        t = self.now_s()
+        for link, p, v in ((self.a, pa, va), (self.b, pb, vb)):
+            if not link.armed:
+                continue
+            touched = self._touched_at.get(link.name, p)
+            w = self._settled.setdefault(link.name, ContactWatch(touch_height_m=0.0))
+            z_ref = self._land_ref.get(link.name, float(touched[2]))
+            if not w.update(
+                t, math.nan, float(v[2]), z_ref - float(p[2]), link.landed_state == ON_GROUND
+            ):
+                z_ref = min(float(touched[2]) + DECK_MARGIN_M, z_ref + LAND_MPS * self._cycle_dt)
+                self._land_ref[link.name] = z_ref
+                target = self._veh(link, [touched[0], touched[1], z_ref])
                 link.send_setpoint(
-                    sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
-                    link.last_t_boot_ms,
+                    sp.position(self.frame, link.origin, target, LAND_MPS), link.last_t_boot_ms
                 )
-                if self.now_ms() % 100 < 10:
-                    link.send_command(400, (0.0,))
+                continue
+            if link.name not in self._pressed:
+                self._pressed[link.name] = np.array(p, dtype=float)
+                self._event(f"{link.name}: settled on the deck ({w.how}): disarming")
+            # pressed onto the deck while the disarm is acknowledged, with a descent-rate
+            # feed-forward: PX4's land detector sees ground contact only while the
+            # vertical velocity setpoint asks a descent of at least 0.9 MPC_LAND_SPEED
+            # (0.63 m/s); pressed by a position alone PX4 stays "in air" and refuses the
+            # disarm (measured on PX4 SIH)
+            target = self._veh(link, press_target(self._pressed[link.name]))
+            link.send_setpoint(
+                sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
+                link.last_t_boot_ms,
+            )
+            if self.now_ms() % 100 < 10:
+                link.send_command(400, (0.0,))
         if self.now_s() - self._land_started > 30.0:
             raise SafetyStop("land: not disarmed within 30 s")
 

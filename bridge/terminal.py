@@ -6,11 +6,13 @@ it, and touchdown (beyond the paper, whose laws end at delivery).
   LOS error (stationary platform) within `los_terminal_deg`. Judged on the measured UAVs,
   except the landing angle and LOS error, which are the guided formation's (in track mode
   the reference the vehicles track: at ~0.1 m/s a measured heading is tracking noise).
-- The descent (`terminal_step`): `guidance.reference.terminal_command` keeps U on the
-  platform and the link at xi_d while the altitude reference descends at `descent_mps` to
-  `TOUCH_PRESS_M` below the deck (firm contact).
-- Touchdown: both vehicles report landed, or the lower one is within 2 cm of the deck;
-  the landing counts only if the range is then below `TOUCHDOWN_TOL_M`.
+- The descent (`terminal_step`, `descend`): `guidance.reference.terminal_command` keeps U
+  on the platform and the link at xi_d while the altitude reference descends at
+  `descent_mps`, the last `FLARE_M` at `LAND_MPS`, on to `DECK_MARGIN_M` below the deck.
+- Touchdown: each vehicle's contact (guidance.gate.ContactWatch: reported landed, within
+  2 cm of the deck, or stopped while pushed down); the landing counts only if the range
+  is then below `TOUCHDOWN_TOL_M` and the descent onto the deck under
+  `SOFT_VERTICAL_MPS`.
 - The gate that gates (`gated_step`, what the mission flies; guidance.gate): descent
   only while every check holds on the measured states predicted to the moment the
   setpoint acts, re-checked every cycle; a failed check -> go around (climb back to the
@@ -36,16 +38,29 @@ from guidance.scenarios import Case
 
 ANGLE_TOL_DEG = 1.0  # landing-angle and link errors under 1 deg
 TOUCHDOWN_TOL_M = 0.1  # horizontal range at touchdown, after terminal tracking
-TOUCH_PRESS_M = 0.3  # the descent reference ends this far below the deck: firm contact
-TOUCH_HEIGHT_M = 0.02  # the lower UAV this close to the deck is on it
+TOUCH_PRESS_M = 0.3  # a UAV on the deck is held this far below where it touched: firm contact
+TOUCH_HEIGHT_M = 0.02  # a UAV this close to the deck is on it
+# The deck's height in each vehicle's frame comes through GNSS altitudes (the platform's,
+# the vehicle's EKF origin): on PX4 SIH the origin alone was 0.41 m off. So the last
+# FLARE_M above the deck are flown at the landing speed LAND_MPS, and the descent goes on
+# to DECK_MARGIN_M below the deck until each vehicle's contact is found by its own motion
+# (guidance.gate.ContactWatch). LAND_MPS is under PX4's own landing speed (MPC_LAND_SPEED
+# 0.7 m/s) and SOFT_VERTICAL_MPS is the descent at contact that still counts as soft.
+FLARE_M = 1.0
+DECK_MARGIN_M = 0.6
+LAND_MPS = 0.3
+SOFT_VERTICAL_MPS = 0.5
 
 
 def judge_delivery(
     case: Case, los_terminal_deg: float, t: float, f: Formation, guided: Formation,
     eng: Engagement, reference: FormationReference | None, angle_tol_deg: float = ANGLE_TOL_DEG,
+    approach: tuple[float, float] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The gate: every check and the numbers behind it (`f` measured, `guided` and `eng` the
-    formation the guidance closed its loop on)."""
+    formation the guidance closed its loop on). A stationary platform's landing angle and
+    LOS error are `approach`'s where given (guidance.gate.ApproachWindow: judged over the
+    final approach, not at delivery range, where they are noise), else the guided ones."""
     r, theta, r_dot, _ = (float(x) for x in relative_state(*f.p_u, *f.v_u, *f.xp, *f.xvp))
     v_rel = float(np.hypot(*(f.xvp - f.v_u)))
     ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(f.xvp[1], f.xvp[0])
@@ -54,6 +69,10 @@ def judge_delivery(
     heading_err = math.degrees(float(wrap(math.atan2(f.v_u[1], f.v_u[0]) - ref_dir)))
     link_err = math.degrees(float(wrap(f.xi - case.link.xi_d)))
     los_err = math.degrees(eng.rho) if case.kind == "stationary" else None
+    window = case.kind == "stationary" and approach is not None
+    if window:
+        assert approach is not None
+        angle_err, los_err = approach
     checks = {
         "soft": v_rel < case.sim.soft_speed,
         "landing_angle": abs(angle_err) < angle_tol_deg,
@@ -70,6 +89,7 @@ def judge_delivery(
         if case.kind == "stationary"
         else None,
         "landing_angle_error_deg": angle_err,
+        "approach_judged": "final approach" if window else "at delivery",
         "heading_error_measured_deg": heading_err,
         "tracking_error_m": reference.tracking_error(f.xa, f.xb) if reference is not None else None,
         "link_error_deg": link_err,
@@ -91,18 +111,22 @@ def delivery_text(gate: dict[str, Any]) -> str:
 
 
 def descend(
-    down_ref: float, deck_down: float, descent_mps: float, dt: float
+    down_ref: float, deck_down: float, descent_mps: float, dt: float, land_mps: float = LAND_MPS
 ) -> tuple[float, float]:
-    """The altitude reference one cycle on (NED down) and its rate: down at `descent_mps` to
-    `TOUCH_PRESS_M` below the deck, then held."""
-    floor = deck_down + TOUCH_PRESS_M
-    down_ref = min(floor, down_ref + descent_mps * dt)
-    return down_ref, (descent_mps if down_ref < floor else 0.0)
+    """The altitude reference one cycle on (NED down) and its rate: down at `descent_mps`
+    to `FLARE_M` above the deck, at `land_mps` below that, to `DECK_MARGIN_M` below the
+    deck, then held (contact is found on the way: guidance.gate.ContactWatch)."""
+    floor = deck_down + DECK_MARGIN_M
+    rate = descent_mps if deck_down - down_ref > FLARE_M else min(land_mps, descent_mps)
+    down_ref = min(floor, down_ref + rate * dt)
+    return down_ref, (rate if down_ref < floor else 0.0)
 
 
-def press_target(p_ned: np.ndarray, deck_down: float) -> np.ndarray:
-    """Where a UAV on the deck is held while its disarm is acknowledged (pressed onto it)."""
-    return np.array([p_ned[0], p_ned[1], float(deck_down) + TOUCH_PRESS_M])
+def press_target(p_contact_ned: np.ndarray) -> np.ndarray:
+    """Where a UAV on the deck is held while its disarm is acknowledged: `TOUCH_PRESS_M`
+    below where it touched (pressed onto the deck, wherever the deck really is)."""
+    p = np.asarray(p_contact_ned, dtype=float)
+    return np.array([p[0], p[1], p[2] + TOUCH_PRESS_M])
 
 
 class TerminalOut(NamedTuple):
@@ -240,25 +264,25 @@ def gated_step(
 
 
 def contact(
-    case: Case, raw: Formation, deck_down: float, raw_down: tuple[float, float],
-    on_ground: bool, attempt: int, t: float,
-) -> dict[str, Any] | None:  # fmt: skip
-    """The touchdown, judged on what the vehicles measured at contact: `raw` their
-    samples (not predictions) with the platform at the samples' instant. None while both
-    are above `TOUCH_HEIGHT_M` and not reported landed."""
-    height = min(deck_down - raw_down[0], deck_down - raw_down[1])
-    if not (on_ground or height < TOUCH_HEIGHT_M):
-        return None
-    r = float(np.hypot(*(raw.xp - raw.p_u)))
-    v_rel = float(np.hypot(*(raw.xvp - raw.v_u)))
-    td = judge_contact(v_rel, r, case.sim.soft_speed, TOUCHDOWN_TOL_M)
+    case: Case, first: Formation, now: Formation, deck_down: float,
+    down: tuple[float, float], v_down: float, attempt: int, t: float,
+) -> dict[str, Any]:  # fmt: skip
+    """The touchdown, both vehicles on the deck, judged on what they measured: `first`
+    their raw samples (not predictions) at the first contact, with the platform at the
+    samples' instant (the horizontal relative speed), `now` the same at the second (the
+    range, the link), `v_down` the faster of their descents onto the deck."""
+    height = min(deck_down - down[0], deck_down - down[1])
+    r = float(np.hypot(*(now.xp - now.p_u)))
+    v_rel = float(np.hypot(*(first.xvp - first.v_u)))
+    td = judge_contact(v_rel, r, case.sim.soft_speed, TOUCHDOWN_TOL_M, v_down, SOFT_VERTICAL_MPS)
     return {
         "t_s": t,
         "v_rel_mps": v_rel,
+        "v_down_mps": v_down,
         "range_m": r,
         "height_m": height,
-        "link_error_deg": math.degrees(float(wrap(raw.xi - case.link.xi_d))),
-        "link_length_m": raw.length,
+        "link_error_deg": math.degrees(float(wrap(now.xi - case.link.xi_d))),
+        "link_length_m": now.length,
         "soft": td.soft,
         "on_deck": r < TOUCHDOWN_TOL_M,
         "reason": td.reason,

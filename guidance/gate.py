@@ -32,6 +32,7 @@ decisions go out). Phases:
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -300,6 +301,134 @@ class TerminalGate:
         }
 
 
+@dataclass
+class ApproachWindow:
+    """A stationary platform's approach judged over a stretch of it, not at one instant.
+
+    At delivery range (a few cm) U moves at centimetres per second: its heading and its
+    line of sight are noise. Measured on PX4 SIH: -9.4 and -6.6 deg at delivery where the
+    ground truth's approach was -0.05 deg off. So the samples of U's position while the
+    range runs from `r_far` to `r_near` are kept, and the approach is
+
+        landing angle  the direction of the straight line through them (least squares,
+                       oriented from the first to the last): a position bias common to
+                       the window does not turn it
+        LOS            the mean line of sight over the part at `r_los` or more (an
+                       estimate's bias b turns the LOS by about b / r)
+
+    each against theta_d (the LOS from U to the platform, eq:thetaL)."""
+
+    # the window: the last 1.2 m. The reference simulations of scenarios/px4-stationary
+    # still turn at 1.5 m (judged there: thetaL-45 3.6 deg, thetaL-180 0.55 deg; at 1.2 m
+    # both under 0.25 deg); the paper law's velocity heading chatters by +-20-40 deg about
+    # a straight track. On PX4 SIH a GNSS-corrected U is a few cm off the truth: over
+    # this stretch that is 2-3 deg (one thetaL-90 flight: judged -4.2 deg, the truth's
+    # mean LOS over 1.5-0.5 m -2.1 deg)
+    r_far: float = 1.2  # m
+    r_near: float = 0.15  # m
+    r_los: float = 0.6  # m
+    min_span_m: float = 0.6  # a shorter stretch is not judged (None)
+    _pts: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    def add(self, p_u: Any, p_p: Any) -> None:
+        """One sample of U's and the platform's horizontal positions (m)."""
+        ux, uy, px, py = float(p_u[0]), float(p_u[1]), float(p_p[0]), float(p_p[1])
+        r = math.hypot(px - ux, py - uy)
+        if self.r_near <= r <= self.r_far and all(map(math.isfinite, (ux, uy, px, py))):
+            self._pts.append((ux, uy, px, py))
+
+    def judged(self, theta_d: float) -> tuple[float, float] | None:
+        """(landing-angle error, LOS error) in degrees, or None when the samples span
+        less than `min_span_m`."""
+        if len(self._pts) < 3:
+            return None
+        a = [(ux, uy) for ux, uy, _, _ in self._pts]
+        (x0, y0), (x1, y1) = a[0], a[-1]
+        if math.hypot(x1 - x0, y1 - y0) < self.min_span_m:
+            return None
+        mx, my = sum(x for x, _ in a) / len(a), sum(y for _, y in a) / len(a)
+        sxx = sum((x - mx) ** 2 for x, _ in a)
+        syy = sum((y - my) ** 2 for _, y in a)
+        sxy = sum((x - mx) * (y - my) for x, y in a)
+        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the principal direction
+        if math.cos(phi) * (x1 - x0) + math.sin(phi) * (y1 - y0) < 0.0:
+            phi += math.pi
+        far = [q for q in self._pts if math.hypot(q[2] - q[0], q[3] - q[1]) >= self.r_los]
+        use = far or self._pts
+        c = sum((px - ux) / math.hypot(px - ux, py - uy) for ux, uy, px, py in use)
+        s = sum((py - uy) / math.hypot(px - ux, py - uy) for ux, uy, px, py in use)
+        los = math.atan2(s, c)
+
+        def err(x: float) -> float:
+            return math.degrees((x - theta_d + math.pi) % (2.0 * math.pi) - math.pi)
+
+        return err(phi), err(los)
+
+
+@dataclass
+class ContactWatch:
+    """One vehicle's contact with the deck, from what it measures (beyond the paper).
+
+    In contact when it reports itself landed, when it is within `touch_height_m` of the
+    deck as the platform's altitude puts it (0: not judged), or when it has stopped:
+    descending slower than `still_mps` for `hold_s` while its altitude reference is
+    `push_m` or more below it. The last finds a deck higher than the altitudes say; the
+    deck's height in a vehicle's frame comes through two GNSS altitudes (the platform's
+    and the vehicle's EKF origin), and on PX4 SIH the origin's altitude alone was 0.41 m
+    off. A deck lower than they say is met after the contact at its altitude: the
+    landing goes on at the landing speed until the vehicle has stopped (the caller
+    watches that with a second watch, `touch_height_m` 0).
+    Its vertical speed at contact is the fastest descent over the `window_s` before it
+    stopped."""
+
+    touch_height_m: float = 0.02
+    push_m: float = 0.1
+    still_mps: float = 0.05
+    hold_s: float = 0.3
+    window_s: float = 0.5
+    t_contact_s: float | None = None
+    vz_contact_mps: float = math.nan  # down positive
+    how: str = ""
+    _still_since: float | None = None
+    _recent: deque[tuple[float, float]] = field(default_factory=deque)
+
+    @property
+    def in_contact(self) -> bool:
+        return self.t_contact_s is not None
+
+    def update(
+        self, t_s: float, height_m: float, vz_down_mps: float, push_m: float, landed: bool
+    ) -> bool:
+        """One sample (height above the deck, vertical speed down positive, how far the
+        altitude reference is below the vehicle); True once in contact (it stays so)."""
+        if self.in_contact:
+            return True
+        self._recent.append((t_s, vz_down_mps))
+        while self._recent and self._recent[0][0] < t_s - self.window_s - self.hold_s - 2.0:
+            self._recent.popleft()
+        stopped = vz_down_mps < self.still_mps and push_m >= self.push_m
+        if not stopped or self._still_since is None:
+            self._still_since = t_s if stopped else None
+        how = (
+            "reported landed"
+            if landed
+            else f"within {self.touch_height_m:g} m of the deck's altitude"
+            if abs(height_m) < self.touch_height_m
+            else f"stopped {height_m:.2f} m above the deck's altitude"
+            if self._still_since is not None and t_s - self._still_since >= self.hold_s
+            else ""
+        )
+        if not how:
+            return False
+        t_ref = self._still_since if self._still_since is not None else t_s  # it stopped
+        vz = [
+            v for t, v in self._recent if t_ref - self.window_s <= t <= t_ref and math.isfinite(v)
+        ]
+        self.t_contact_s, self.how = t_s, how
+        self.vz_contact_mps = max(vz) if vz else math.nan
+        return True
+
+
 @dataclass(frozen=True)
 class Touchdown:
     """The contact as the vehicles measured it: soft or not."""
@@ -310,14 +439,18 @@ class Touchdown:
     reason: str
 
 
-def judge_touchdown(v_rel: float, r: float, soft_speed: float, r_tol: float) -> Touchdown:
-    """A touchdown is soft when the relative speed the vehicles measured at contact is
-    under the soft limit; a hard one is a failure in every report, never "complete".
-    The range is reported (and judged against `r_tol` by the caller)."""
-    soft = math.isfinite(v_rel) and v_rel < soft_speed
-    why = (
-        ""
-        if soft
-        else f"hard touchdown: v_rel {v_rel:.3f} m/s at contact (soft limit {soft_speed:g} m/s)"
-    )
-    return Touchdown(float(v_rel), float(r), soft, why)
+def judge_touchdown(
+    v_rel: float, r: float, soft_speed: float, r_tol: float,
+    vz: float = 0.0, soft_vertical: float = math.inf,
+) -> Touchdown:  # fmt: skip
+    """A touchdown is soft when the horizontal relative speed the vehicles measured at
+    contact is under the soft limit and their descent onto the deck (`vz`, the faster
+    of the two) under `soft_vertical`; a hard one is a failure in every report, never
+    "complete". The range is reported (and judged against `r_tol` by the caller)."""
+    why = []
+    if not (math.isfinite(v_rel) and v_rel < soft_speed):
+        why.append(f"v_rel {v_rel:.3f} m/s at contact (soft limit {soft_speed:g} m/s)")
+    if not (math.isfinite(vz) and vz < soft_vertical):
+        why.append(f"descending {vz:.3f} m/s at contact (soft limit {soft_vertical:g} m/s)")
+    reason = ("hard touchdown: " + "; ".join(why)) if why else ""
+    return Touchdown(float(v_rel), float(r), not why, reason)

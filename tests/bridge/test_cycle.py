@@ -18,8 +18,10 @@ from bridge.frames import CommonFrame, Geodetic
 from bridge.mission_config import MissionConfig
 from bridge.terminal import (
     ANGLE_TOL_DEG,
+    DECK_MARGIN_M,
+    FLARE_M,
+    LAND_MPS,
     TOUCH_HEIGHT_M,
-    TOUCH_PRESS_M,
     TOUCHDOWN_TOL_M,
     descend,
     judge_delivery,
@@ -195,15 +197,25 @@ def test_ideal_tracking_delivers_through_the_gate_and_lands_on_the_deck(path, na
     assert out_t.touchdown is not None, "never touched down"
     assert judge_touchdown(gate, out_t.touchdown) and gate["delivered"]
     assert out_t.touchdown["touchdown_range_m"] < TOUCHDOWN_TOL_M
-    assert out_t.height_m < TOUCH_HEIGHT_M and deck - 1e-9 <= down <= deck + TOUCH_PRESS_M
+    assert out_t.height_m < TOUCH_HEIGHT_M and deck - 0.05 <= down <= deck + DECK_MARGIN_M
 
 
-def test_descent_profile_reaches_the_deck_press_and_holds() -> None:
-    down, v = -10.0, None
-    for _ in range(2000):
-        down, v = descend(down, 0.0, 1.0, 0.01)
-    assert down == TOUCH_PRESS_M and v == 0.0
-    d1, v1 = descend(-10.0, 0.0, 1.0, 0.01)
+def test_descent_profile_flares_over_the_deck_and_ends_below_it() -> None:
+    """Fast down to FLARE_M above the deck, then at the landing speed, on to DECK_MARGIN_M
+    below the deck (a deck lower than its GNSS altitude says is still reached), held."""
+    down, v, dt = -10.0, None, 0.01
+    rates = []
+    for _ in range(4000):
+        down, v = descend(down, 0.0, 1.0, dt)
+        rates.append((down, v))
+    assert down == DECK_MARGIN_M and v == 0.0
+    fast = [r for d, r in rates if d < -FLARE_M - 0.02]
+    slow = [r for d, r in rates if -FLARE_M + 0.02 < d < DECK_MARGIN_M - 0.02]
+    assert fast and all(r == 1.0 for r in fast)
+    assert slow and all(r == LAND_MPS for r in slow)
+    t_slow = sum(1 for d, _ in rates if -FLARE_M < d < DECK_MARGIN_M) * dt
+    assert t_slow == pytest.approx((FLARE_M + DECK_MARGIN_M) / LAND_MPS, abs=0.05)
+    d1, v1 = descend(-10.0, 0.0, 1.0, dt)
     assert d1 == pytest.approx(-9.99) and v1 == 1.0
 
 

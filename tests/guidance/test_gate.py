@@ -14,6 +14,8 @@ from guidance.gate import (
     CONTACT,
     DESCEND,
     GIVE_UP,
+    ApproachWindow,
+    ContactWatch,
     GateLimits,
     GateState,
     TerminalGate,
@@ -149,3 +151,86 @@ def test_touchdown_above_the_soft_limit_is_hard() -> None:
     hard = judge_touchdown(0.21, 0.05, 0.2, 0.1)
     assert not hard.soft and "hard touchdown" in hard.reason
     assert not judge_touchdown(math.nan, 0.0, 0.2, 0.1).soft
+
+
+def test_touchdown_descending_too_fast_is_hard() -> None:
+    assert judge_touchdown(0.05, 0.05, 0.2, 0.1, vz=0.3, soft_vertical=0.5).soft
+    hard = judge_touchdown(0.05, 0.05, 0.2, 0.1, vz=1.3, soft_vertical=0.5)
+    assert not hard.soft and "descending 1.300 m/s" in hard.reason
+    assert not judge_touchdown(0.05, 0.05, 0.2, 0.1, vz=math.nan, soft_vertical=0.5).soft
+
+
+def _approach(theta_d: float, track_deg: float, bias: tuple[float, float], noise: float):
+    """U flies a straight line at `track_deg` off theta_d onto a platform at the origin,
+    its measured position off by a constant bias plus white noise."""
+    rng = __import__("numpy").random.default_rng(7)
+    w = ApproachWindow()
+    heading = theta_d + math.radians(track_deg)
+    for k in range(400):  # from 3 m to 0 m
+        d = 3.0 * (1.0 - k / 400)
+        ux = -d * math.cos(heading) + bias[0] + noise * rng.standard_normal()
+        uy = -d * math.sin(heading) + bias[1] + noise * rng.standard_normal()
+        w.add((ux, uy), (0.0, 0.0))
+    return w.judged(theta_d)
+
+
+@pytest.mark.parametrize("theta_d_deg", [-45.0, -90.0, -180.0, 179.5])
+def test_approach_window_judges_the_track_not_the_last_instant(theta_d_deg: float) -> None:
+    th = math.radians(theta_d_deg)
+    ang, los = _approach(th, 0.0, (0.0, 0.0), 0.0)
+    assert abs(ang) < 1e-9 and abs(los) < 1e-9  # on the line: no error, across the wrap
+    ang, los = _approach(th, 3.0, (0.0, 0.0), 0.0)
+    assert ang == pytest.approx(3.0, abs=1e-6)  # a track 3 deg off is 3 deg off
+    # a common position bias (0.1 m across the track) does not turn the track; at
+    # 5 cm, where the gate used to judge, it is a LOS error of ~60 deg
+    perp = (-math.sin(th) * 0.1, math.cos(th) * 0.1)
+    ang, los = _approach(th, 0.0, perp, 0.0)
+    assert abs(ang) < 1e-6
+    assert 0.1 / 1.2 < math.radians(abs(los)) < 0.1 / 0.6  # b / r over the LOS part
+    ang, _ = _approach(th, 0.0, (0.0, 0.0), 0.02)  # 2 cm of white noise per sample
+    assert abs(ang) < 1.0
+
+
+def test_approach_window_needs_a_stretch_of_approach() -> None:
+    w = ApproachWindow()
+    assert w.judged(0.0) is None
+    for d in (1.1, 1.0, 0.9):  # 0.2 m of it
+        w.add((-d, 0.0), (0.0, 0.0))
+    assert w.judged(0.0) is None
+    w.add((5.0, 5.0), (0.0, 0.0))  # beyond r_far: not kept
+    w.add((math.nan, 0.0), (0.0, 0.0))
+    for d in (0.7, 0.5, 0.3):
+        w.add((-d, 0.0), (0.0, 0.0))
+    assert w.judged(0.0) == pytest.approx((0.0, 0.0), abs=1e-9)
+
+
+def test_contact_found_where_the_vehicle_stops_not_where_the_deck_was_said_to_be() -> None:
+    """The deck is 0.41 m below its altitude (PX4 SIH's EKF origin): descending at 0.3
+    m/s the vehicle stops there; contact after hold_s of standing still while pushed
+    (the watch of the landing after the contact at the deck's altitude: no height)."""
+    w = ContactWatch(touch_height_m=0.0)
+    dt, z, z_ref, deck_true, t = 0.02, -1.0, -1.0, 0.41, 0.0  # NED down, deck estimate 0
+    t_stop = None
+    for _ in range(1000):
+        z_ref = min(0.6, z_ref + 0.3 * dt)
+        vz = 0.3 if z < deck_true else 0.0
+        z = min(deck_true, z + vz * dt)
+        if vz == 0.0 and t_stop is None:
+            t_stop = t
+        t += dt
+        if w.update(t, 0.0 - z, vz, z_ref - z, False):
+            break
+    assert w.in_contact and t_stop is not None
+    assert "stopped" in w.how and 0.3 - 1e-9 <= w.t_contact_s - t_stop <= 0.3 + 3 * dt + 0.1 / 0.3
+    assert w.vz_contact_mps == pytest.approx(0.3)
+
+
+def test_contact_from_height_or_landed_and_none_while_flying_down() -> None:
+    w = ContactWatch()
+    for k in range(100):  # descending at 0.3 m/s, reference 0.15 m below: not contact
+        assert not w.update(k * 0.02, 1.0 - 0.006 * k, 0.3, 0.15, False)
+    assert w.update(2.0, 0.01, 0.3, 0.15, False) and "within" in w.how
+    w2 = ContactWatch()
+    assert w2.update(0.0, 0.5, 0.0, 0.0, True) and w2.how == "reported landed"
+    w3 = ContactWatch()  # hovering at its reference (no push): not contact however long
+    assert not any(w3.update(k * 0.02, 0.5, 0.0, 0.0, False) for k in range(200))
