@@ -7,7 +7,7 @@ value raises ValueError naming the field and the rule, before anything connects.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from bridge import setpoints as sp
 from bridge.platform import FeedRules
@@ -46,6 +46,9 @@ class MissionConfig:
     # the gate's landing- and link-angle tolerance (docs/simulation.md: 1 deg; real vehicles
     # with GNSS noise are judged at 2 deg, docs/formation.md)
     gate_angle_deg: float = ANGLE_TOL_DEG
+    # a stationary approach judged over its final stretch on GNSS estimates
+    # (guidance.gate.ApproachWindow): its landing-angle and LOS tolerance; None: the above
+    approach_tol_deg: float | None = None
     connect_timeout_s: float = 10.0
     reanchor_m: float = 3.0
     # track mode: the guidance closes its loop on the formation reference ("reference":
@@ -151,9 +154,10 @@ class MissionConfig:
         v = self.platform_future_tolerance_s
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"platform_future_tolerance_s: must be finite and >= 0 (got {v!r})")
-        r = self.r_terminal_m
-        if r is not None and not (math.isfinite(r) and r > 0.0):
-            raise ValueError(f"r_terminal_m: must be finite and > 0 (got {r!r})")
+        for name in ("r_terminal_m", "approach_tol_deg"):
+            r = getattr(self, name)
+            if r is not None and not (math.isfinite(r) and r > 0.0):
+                raise ValueError(f"{name}: must be finite and > 0 (got {r!r})")
         if self.altitude_m >= self.ceiling_m:
             raise ValueError(f"altitude_m: must be below ceiling_m ({self.ceiling_m})")
         if isinstance(self.max_attempts, bool) or not (
@@ -192,7 +196,26 @@ class MissionConfig:
             link_tol_deg=self.gate_angle_deg,
             los_tol_deg=self.los_terminal_deg,
             fresh_s=self.gate_fresh_s,
+            # the descent's hysteresis scales with the tolerance (2 and 5 deg at the
+            # reference 1 deg): at 2 deg (real vehicles) an abort at 2 deg had none
+            angle_abort_deg=max(2.0, 2.0 * self.gate_angle_deg),
+            link_abort_deg=max(5.0, 2.5 * self.gate_angle_deg),
         )
+
+    def approach_limits(self, window: bool) -> tuple[float, float, GateLimits]:
+        """(landing-angle, LOS tolerance, gate limits) for a stationary approach: judged
+        over its final stretch (`window`) with `approach_tol_deg` where set."""
+        lim = self.gate_limits
+        if not window or self.approach_tol_deg is None:
+            return self.gate_angle_deg, self.los_terminal_deg, lim
+        tol = self.approach_tol_deg
+        lim = replace(
+            lim,
+            angle_tol_deg=tol,
+            los_tol_deg=tol,
+            angle_abort_deg=max(lim.angle_abort_deg, tol),
+        )
+        return tol, tol, lim
 
     @property
     def r_terminal(self) -> float:

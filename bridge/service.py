@@ -72,6 +72,7 @@ from bridge.recorder import Recorder
 from bridge.safety import EndHold, GateHold, SafetyStop
 from bridge.terminal import (
     DECK_MARGIN_M,
+    FLARE_LEAD_M,
     LAND_MPS,
     contact,
     delivery_text,
@@ -81,7 +82,15 @@ from bridge.terminal import (
 )
 from guidance.controller import Guidance
 from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
-from guidance.gate import DESCEND, GIVE_UP, ApproachWindow, ContactWatch, TerminalGate
+from guidance.gate import (
+    DESCEND,
+    GIVE_UP,
+    ApproachWindow,
+    ContactWatch,
+    GateSmoother,
+    TerminalGate,
+    evaluate,
+)
 from guidance.gnss import GnssCorrection, at_time
 from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
 
@@ -194,6 +203,8 @@ class Mission:
         # states are GNSS estimates (at delivery range their heading and LOS are noise);
         # with exact states (the emulator) the guided formation's at delivery
         self._approach_window = ApproachWindow()
+        self._gate_limits = cfg.gate_limits
+        self._smoother = GateSmoother()
         self.terminal_hist: dict[str, list[float]] = {}
         # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
         # horizons, their history (summary), the raw (unpredicted) samples
@@ -1045,10 +1056,12 @@ class Mission:
                 return
             # the guidance delivered: the gate's first judgement (reported), then this
             # same cycle flies the terminal phase, descending only while the gate allows
+            window = self._approach_window.judged(case.theta_d) if self._gnss_on else None
             self.gate = judge_delivery(
                 case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference, cfg.gate_angle_deg,
-                self._approach_window.judged(case.theta_d) if self._gnss_on else None,
+                window, cfg.approach_tol_deg,
             )  # fmt: skip
+            self._gate_limits = cfg.approach_limits(window is not None)[2]
             self._approach = (self.gate["landing_angle_error_deg"], self.gate["los_error_deg"])
             self._goto(
                 st.TERMINAL,
@@ -1058,12 +1071,20 @@ class Mission:
             if cfg.end == "hold":
                 raise EndHold("delivered; holding as asked")
         out_t = gated_step(
-            cycle, self.tgate, cfg.gate_limits, t, m, f, g, self.down_ref, target_down,
+            cycle, self.tgate, self._gate_limits, t, m, f, g, self.down_ref, target_down,
             self._cycle_dt, self.ages, self._approach,
+            self._smoother if self._gnss_on else None,  # estimates: noisy quantities smoothed
         )  # fmt: skip
         self.down_ref = out_t.down_ref
         if out_t.decision.event:
             self._event(out_t.decision.event, out_t.decision.level)
+        if out_t.decision.phase == DESCEND and out_t.decision.event:  # an attempt cleared:
+            # the gate's entry verdict is what the delivery stands on (the first judgement
+            # at delivery may have been before the link settled)
+            entry = evaluate(out_t.state, self._gate_limits, descent=False)
+            self.gate.setdefault("checks", {}).update(
+                {k: v for k, v in entry.checks.items() if k in ("soft", "link")}
+            )
         if out_t.decision.phase == GIVE_UP:
             raise GateHold(self.tgate.give_up_reason)
         gs = out_t.state
@@ -1125,7 +1146,7 @@ class Mission:
         )
         checks = self.gate.setdefault("checks", {})
         checks["touchdown_range"], checks["touchdown_soft"] = td["on_deck"], td["soft"]
-        self.gate["delivered"] = bool(self.gate.get("delivered")) and td["on_deck"] and td["soft"]
+        self.gate["delivered"] = all(checks.values())
         words = (
             f"range {td['range_m']:.3f} m, v_rel {td['v_rel_mps']:.3f} m/s, descending "
             f"{td['v_down_mps']:.2f} m/s at contact"
@@ -1168,7 +1189,11 @@ class Mission:
             if not w.update(
                 t, math.nan, float(v[2]), z_ref - float(p[2]), link.landed_state == ON_GROUND
             ):
-                z_ref = min(float(touched[2]) + DECK_MARGIN_M, z_ref + LAND_MPS * self._cycle_dt)
+                z_ref = min(
+                    float(touched[2]) + DECK_MARGIN_M,
+                    z_ref + LAND_MPS * self._cycle_dt,
+                    float(p[2]) + FLARE_LEAD_M,
+                )
                 self._land_ref[link.name] = z_ref
                 target = self._veh(link, [touched[0], touched[1], z_ref])
                 link.send_setpoint(

@@ -31,7 +31,15 @@ import numpy as np
 from bridge.cycle import Drawn, Engagement, Formation, GuidanceCycle, Measured, drawn
 from bridge.links import Setpoint
 from guidance.engagement import relative_state, wrap
-from guidance.gate import DESCEND, Decision, GateLimits, GateState, TerminalGate, evaluate
+from guidance.gate import (
+    DESCEND,
+    Decision,
+    GateLimits,
+    GateSmoother,
+    GateState,
+    TerminalGate,
+    evaluate,
+)
 from guidance.gate import judge_touchdown as judge_contact
 from guidance.reference import FormationReference, terminal_command
 from guidance.scenarios import Case
@@ -50,17 +58,22 @@ FLARE_M = 1.0
 DECK_MARGIN_M = 0.6
 LAND_MPS = 0.3
 SOFT_VERTICAL_MPS = 0.5
+# In the flare the altitude reference leads the higher vehicle by at most this: PX4
+# flies vz = feed-forward + MPC_Z_P x lead, and without the bound the lag built up at
+# descent_mps was flown off onto the deck (SIH's truth: 0.54 m/s at contact for 0.3 asked)
+FLARE_LEAD_M = 0.1
 
 
 def judge_delivery(
     case: Case, los_terminal_deg: float, t: float, f: Formation, guided: Formation,
     eng: Engagement, reference: FormationReference | None, angle_tol_deg: float = ANGLE_TOL_DEG,
-    approach: tuple[float, float] | None = None,
+    approach: tuple[float, float] | None = None, approach_tol_deg: float | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The gate: every check and the numbers behind it (`f` measured, `guided` and `eng` the
     formation the guidance closed its loop on). A stationary platform's landing angle and
     LOS error are `approach`'s where given (guidance.gate.ApproachWindow: judged over the
-    final approach, not at delivery range, where they are noise), else the guided ones."""
+    final approach, not at delivery range, where they are noise), else the guided ones;
+    judged against `approach_tol_deg` where given."""
     r, theta, r_dot, _ = (float(x) for x in relative_state(*f.p_u, *f.v_u, *f.xp, *f.xvp))
     v_rel = float(np.hypot(*(f.xvp - f.v_u)))
     ref_dir = case.theta_d if case.kind == "stationary" else math.atan2(f.xvp[1], f.xvp[0])
@@ -73,11 +86,14 @@ def judge_delivery(
     if window:
         assert approach is not None
         angle_err, los_err = approach
+    a_tol, l_tol = angle_tol_deg, los_terminal_deg
+    if window and approach_tol_deg is not None:
+        a_tol = l_tol = approach_tol_deg
     checks = {
         "soft": v_rel < case.sim.soft_speed,
-        "landing_angle": abs(angle_err) < angle_tol_deg,
+        "landing_angle": abs(angle_err) < a_tol,
         "link": abs(link_err) < angle_tol_deg,
-        "los": los_err is None or abs(los_err) < los_terminal_deg,
+        "los": los_err is None or abs(los_err) < l_tol,
     }
     return {
         "t_s": t,
@@ -220,6 +236,7 @@ def gated_step(
     cycle: GuidanceCycle, gate: TerminalGate, lim: GateLimits, t: float, m: Measured,
     f: Formation, g: Formation, down_ref: float, target_down: float, dt: float,
     ages: dict[str, float], approach: tuple[float | None, float | None],
+    smoother: GateSmoother | None = None,
 ) -> GatedOut:  # fmt: skip
     """One terminal cycle with the gate: judge (entry in ALIGN, descent in DESCEND), step
     the go-around logic, then track the platform and move the altitude reference: down
@@ -233,6 +250,8 @@ def gated_step(
     if not first:  # the approach is judged at the first entry only
         approach = (None, None)
     gs = gate_state(cycle.case, f, g, ages, approach)
+    if smoother is not None:
+        gs = smoother.apply(gs, dt)
     verdict = evaluate(gs, lim, descent=gate.phase == DESCEND)
     deck = float(m.pp[2])
     height = min(deck - float(m.pa[2]), deck - float(m.pb[2]))
@@ -243,6 +262,9 @@ def gated_step(
     dec = gate.step(t, verdict, height, at_height, final)
     if dec.phase == DESCEND:
         down_ref, v_down = descend(down_ref, deck, cfg.descent_mps, dt)
+        if deck - down_ref < FLARE_M:  # the flare: never more than FLARE_LEAD_M ahead of the
+            # higher vehicle (else the lag built up at descent_mps is flown off onto the deck)
+            down_ref = min(down_ref, min(float(m.pa[2]), float(m.pb[2])) + FLARE_LEAD_M)
     else:  # waiting at, or climbing back to, the mission height
         down_ref = max(target_down, down_ref - cfg.climb_mps * dt)
         v_down = -cfg.climb_mps if down_ref > target_down else 0.0

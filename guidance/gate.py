@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 ALIGN, DESCEND, CLIMB, CONTACT, GIVE_UP = "ALIGN", "DESCEND", "CLIMB", "CONTACT", "GIVE_UP"
@@ -302,6 +302,41 @@ class TerminalGate:
 
 
 @dataclass
+class GateSmoother:
+    """The gate's noisy quantities low-passed (time constant `tau_s`) where the states are
+    GNSS estimates: the relative speed, the range and a moving platform's landing-angle
+    error. On PX4 SIH a formation hovering over the deck measured v_rel 0.20-0.23 m/s
+    (past the 0.2 m/s soft limit) while the truth's was 0.03-0.15 m/s, abandoning three
+    descents in a row; over a 3 m/s platform the landing angle crossed its 2 deg abort
+    for a sample where the truth's approach was 0.9 deg off."""
+
+    tau_s: float = 0.5
+    _v: dict[str, float] = field(default_factory=dict)
+
+    def apply(self, s: GateState, dt: float) -> GateState:
+        """`s` with v_rel, r and landing_angle_err_deg replaced by their low-passed values
+        (the first sample, or one after a gap in the angle, starts the filter)."""
+        k = 1.0 - math.exp(-max(dt, 0.0) / self.tau_s)
+
+        def lp(name: str, x: float | None) -> float | None:
+            if x is None or not math.isfinite(x):
+                self._v.pop(name, None)
+                return x
+            prev = self._v.get(name, x)
+            self._v[name] = prev + k * (x - prev)
+            return self._v[name]
+
+        return replace(
+            s,
+            v_rel=lp("v_rel", s.v_rel),
+            r=lp("r", s.r),
+            landing_angle_err_deg=s.landing_angle_err_deg
+            if s.stationary
+            else lp("angle", s.landing_angle_err_deg),
+        )
+
+
+@dataclass
 class ApproachWindow:
     """A stationary platform's approach judged over a stretch of it, not at one instant.
 
@@ -382,7 +417,7 @@ class ContactWatch:
     stopped."""
 
     touch_height_m: float = 0.02
-    push_m: float = 0.1
+    push_m: float = 0.08
     still_mps: float = 0.05
     hold_s: float = 0.3
     window_s: float = 0.5

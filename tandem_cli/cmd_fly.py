@@ -138,6 +138,14 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="the gate's LOS tolerance on a stationary platform [deg]",
     )
     p.add_argument(
+        "--approach-tol",
+        type=float,
+        default=None,
+        help="a stationary approach judged over its last 1.2 m on GNSS estimates (real "
+        "vehicles): its landing-angle and LOS tolerance [deg] (default: --gate-angle-tol "
+        "and --los-tol; 5 for PX4 SIH, whose estimates make the judgement +-3 deg)",
+    )
+    p.add_argument(
         "--max-attempts",
         type=int,
         default=3,
@@ -347,6 +355,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "gate_angle_deg": args.gate_angle_tol,
         "max_horizon_s": args.prediction_bound,
         "los_terminal_deg": args.los_tol,
+        "approach_tol_deg": getattr(args, "approach_tol", None),
         "max_attempts": args.max_attempts,
         "gate_budget_s": args.gate_budget,
         "latency_compensation": not args.no_latency_compensation,

@@ -17,6 +17,7 @@ from guidance.gate import (
     ApproachWindow,
     ContactWatch,
     GateLimits,
+    GateSmoother,
     GateState,
     TerminalGate,
     Verdict,
@@ -234,3 +235,26 @@ def test_contact_from_height_or_landed_and_none_while_flying_down() -> None:
     assert w2.update(0.0, 0.5, 0.0, 0.0, True) and w2.how == "reported landed"
     w3 = ContactWatch()  # hovering at its reference (no push): not contact however long
     assert not any(w3.update(k * 0.02, 0.5, 0.0, 0.0, False) for k in range(200))
+
+
+def test_smoother_keeps_estimate_noise_from_abandoning_a_descent() -> None:
+    """v_rel from estimates: 0.12 m/s true plus noise that crosses the 0.2 m/s soft
+    limit now and then; raw, the descent check fails; smoothed, it holds. A real rise
+    still gets through within a few time constants."""
+    import numpy as np
+
+    rng = np.random.default_rng(11)
+    sm, dt = GateSmoother(tau_s=0.5), 0.02
+    base = replace(GOOD, speed_u=3.0)
+    raw_fail = smooth_fail = 0
+    for _ in range(500):
+        s = replace(base, v_rel=0.12 + 0.05 * rng.standard_normal())
+        raw_fail += not evaluate(s, LIM, descent=True).ok
+        smooth_fail += not evaluate(sm.apply(s, dt), LIM, descent=True).ok
+    assert raw_fail > 0 and smooth_fail == 0
+    for _ in range(100):  # 2 s of a real 0.4 m/s: abandoned
+        out = sm.apply(replace(base, v_rel=0.4), dt)
+    assert out.v_rel == pytest.approx(0.4, abs=0.01)
+    assert not evaluate(out, LIM, descent=True).ok
+    st = replace(base, stationary=True, landing_angle_err_deg=None)
+    assert sm.apply(st, dt).landing_angle_err_deg is None  # not judged: passed through

@@ -8,9 +8,10 @@ platform's published state, and `judge` computes, from ground truth only:
 
 - link_rms_m / link_worst_m: | |A-B| - L | from engagement to touchdown,
 - touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
-- link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the true LOS angle
-  while the range passes 1.5..0.5 m; maneuvering: U's velocity relative to the
-  platform's heading over the last second before delivery).
+- link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
+  true track of U while the range runs 1.2..0.15 m, guidance.gate.ApproachWindow, with
+  approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
+  velocity relative to the platform's heading over the last second before delivery).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 from bridge.platform import DEFAULT_KEY, decode, open_session
 from guidance import geodesy
 from guidance.allocation import uav_positions
+from guidance.gate import ApproachWindow
 from guidance.scenarios import load_scenario
 from sim_autopilot.geo import DEFAULT_ORIGIN
 from sim_autopilot.px4_sitl import Px4Sitl, float32, place_home
@@ -126,7 +128,7 @@ class Outcome:
 # the gate's tolerances for real vehicles (issue 11's targets, docs/formation.md): landing and
 # link angle within 2 deg; LOS within 2 deg (at the few centimetres of the delivery range
 # GNSS noise alone moves the measured line of sight by tenths of a degree)
-PX4_GATE = ("--gate-angle-tol", "2", "--los-tol", "2")
+PX4_GATE = ("--gate-angle-tol", "2", "--los-tol", "2", "--approach-tol", "5")
 # a loaded test machine stalls the bridge for up to ~1.5 s (the telemetry timeout below):
 # the prediction bound follows it, so a stall ends in the telemetry hold, not a stale guess
 PX4_STALL = ("--prediction-bound", "1.5")
@@ -224,7 +226,13 @@ def judge(f: Flight) -> dict[str, float]:
             mm = (r > 0.5) & (r < 1.5) & (t > t_eng) & (t <= t_del)
             th = np.arctan2(P[mm, 1] - U[mm, 1], P[mm, 0] - U[mm, 0])
             ang = math.atan2(float(np.mean(np.sin(th))), float(np.mean(np.cos(th))))
-            out["approach_angle_err_deg"] = _wrap_deg(math.degrees(ang - case.theta_d))
+            out["approach_los_err_deg"] = _wrap_deg(math.degrees(ang - case.theta_d))
+            w = ApproachWindow()  # the landing angle as the bridge defines it, on the truth
+            for k in np.nonzero((t > t_eng) & (t <= t_del))[0]:
+                w.add(U[k, :2], P[k, :2])
+            judged = w.judged(case.theta_d)
+            if judged is not None:
+                out["approach_angle_err_deg"] = judged[0]
         else:
             mm = (t > t_del - 1.0) & (t <= t_del)
             vp = np.mean(P[mm, 2:4], axis=0)
@@ -232,6 +240,17 @@ def judge(f: Flight) -> dict[str, float]:
             out["approach_angle_err_deg"] = _wrap_deg(
                 math.degrees(math.atan2(vu[1], vu[0]) - math.atan2(vp[1], vp[0]))
             )
+            out["approach_rel_speed_mps"] = float(np.hypot(*(vu - vp)))
+    # each vehicle's true descent onto the ground (SIH's deck): the fastest over the 0.5 s
+    # before its first true contact after engagement
+    for name, i in (("A", 0), ("B", 1)):
+        ss = [smp for j, smp in f.truth if j == i]
+        ground = ss[0].ned[2]  # at rest on the ground before take-off
+        for k, smp in enumerate(ss):
+            if smp.wall_s > t_eng and ground - smp.ned[2] < 0.03:
+                before = [q.vel_ned[2] for q in ss[: k + 1] if q.wall_s >= smp.wall_s - 0.5]
+                out[f"true_descent_{name}_mps"] = float(max(before))
+                break
     if t_td is not None:
         k = int(np.argmin(np.abs(t - t_td)))
         out["t_touchdown_s"] = t_td - t_eng
