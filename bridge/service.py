@@ -1068,8 +1068,8 @@ class Mission:
                 "delivered",
                 delivery_text(self.gate) + "; tracking the platform at the mission height",
             )
-            if cfg.end == "hold":
-                raise EndHold("delivered; holding as asked")
+            # --end hold: the terminal phase tracks the platform until the gate clears the
+            # descent (that is the delivery), then holds instead of descending
         out_t = gated_step(
             cycle, self.tgate, self._gate_limits, t, m, f, g, self.down_ref, target_down,
             self._cycle_dt, self.ages, self._approach,
@@ -1082,9 +1082,11 @@ class Mission:
             # the gate's entry verdict is what the delivery stands on (the first judgement
             # at delivery may have been before the link settled)
             entry = evaluate(out_t.state, self._gate_limits, descent=False)
-            self.gate.setdefault("checks", {}).update(
-                {k: v for k, v in entry.checks.items() if k in ("soft", "link")}
-            )
+            checks = self.gate.setdefault("checks", {})
+            checks.update({k: v for k, v in entry.checks.items() if k in ("soft", "link")})
+            if cfg.end == "hold":
+                self.gate["delivered"] = all(checks.values())
+                raise EndHold("delivered (the gate cleared the descent); holding as asked")
         if out_t.decision.phase == GIVE_UP:
             raise GateHold(self.tgate.give_up_reason)
         gs = out_t.state

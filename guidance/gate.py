@@ -304,18 +304,19 @@ class TerminalGate:
 @dataclass
 class GateSmoother:
     """The gate's noisy quantities low-passed (time constant `tau_s`) where the states are
-    GNSS estimates: the relative speed, the range and a moving platform's landing-angle
-    error. On PX4 SIH a formation hovering over the deck measured v_rel 0.20-0.23 m/s
-    (past the 0.2 m/s soft limit) while the truth's was 0.03-0.15 m/s, abandoning three
-    descents in a row; over a 3 m/s platform the landing angle crossed its 2 deg abort
-    for a sample where the truth's approach was 0.9 deg off."""
+    GNSS estimates: the relative speed, the range, the link angle and a moving platform's
+    landing-angle error (on PX4 SIH the GNSS-corrected relative position A-B is ~8 cm RMS
+    off the truth: ~2 deg of a 2 m link). On PX4 SIH a formation hovering over the deck
+    measured v_rel 0.20-0.23 m/s (past the 0.2 m/s soft limit) while the truth's was
+    0.03-0.15 m/s, abandoning three descents in a row; over a 3 m/s platform the landing
+    angle crossed its 2 deg abort for a sample where the truth's approach was 0.9 deg off."""
 
     tau_s: float = 0.5
     _v: dict[str, float] = field(default_factory=dict)
 
     def apply(self, s: GateState, dt: float) -> GateState:
-        """`s` with v_rel, r and landing_angle_err_deg replaced by their low-passed values
-        (the first sample, or one after a gap in the angle, starts the filter)."""
+        """`s` with v_rel, r, link_err_deg and landing_angle_err_deg replaced by their
+        low-passed values (the first sample, or one after a gap in the angle, starts it)."""
         k = 1.0 - math.exp(-max(dt, 0.0) / self.tau_s)
 
         def lp(name: str, x: float | None) -> float | None:
@@ -326,10 +327,13 @@ class GateSmoother:
             self._v[name] = prev + k * (x - prev)
             return self._v[name]
 
+        link = lp("link", s.link_err_deg)
+        assert link is not None
         return replace(
             s,
             v_rel=lp("v_rel", s.v_rel),
             r=lp("r", s.r),
+            link_err_deg=link,
             landing_angle_err_deg=s.landing_angle_err_deg
             if s.stationary
             else lp("angle", s.landing_angle_err_deg),
