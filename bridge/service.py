@@ -96,7 +96,10 @@ from guidance.latency import AccelEstimator, horizon_problem, predict, predict_p
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
-TAKEOFF_SETTLE_S = 3.0  # at the mission altitude this long: guidance starts
+TAKEOFF_SETTLE_S = 3.0
+# TIMESYNC on a radio ("minimal" streams): twice a second took two PX4 through one 57,600
+# baud link from 89 to 90.1 % (measured); once a second, the 16-answer fit spans 16 s
+RADIO_TIMESYNC_PERIOD_S = 1.0  # at the mission altitude this long: guidance starts
 LAND_PUSH_MPS = 1.0  # descent-rate feed-forward while pressed onto the deck (land detector)
 OBL_ACTIONS = {
     0: "Position mode (without manual input PX4 descends until it lands)",
@@ -303,7 +306,10 @@ class Mission:
     def _timesync(self) -> None:
         """A TIMESYNC request to each vehicle every `timesync_period_s` (bridge clock)."""
         now = self.clock_ns() * 1e-9
-        if now - self._last_timesync < self.cfg.timesync_period_s:
+        period = self.cfg.timesync_period_s
+        if self.cfg.streams == "minimal":  # a radio: once a second fits 57,600 baud
+            period = max(period, RADIO_TIMESYNC_PERIOD_S)
+        if now - self._last_timesync < period:
             return
         self._last_timesync = now
         for link in self.links:

@@ -56,12 +56,13 @@ TOUCH_HEIGHT_M = 0.02  # a UAV this close to the deck is on it
 # 0.7 m/s) and SOFT_VERTICAL_MPS is the descent at contact that still counts as soft.
 FLARE_M = 1.0
 DECK_MARGIN_M = 0.6
-LAND_MPS = 0.3
+LAND_MPS = 0.2
 SOFT_VERTICAL_MPS = 0.5
 # In the flare the altitude reference leads the higher vehicle by at most this: PX4
 # flies vz = feed-forward + MPC_Z_P x lead, and without the bound the lag built up at
-# descent_mps was flown off onto the deck (SIH's truth: 0.54 m/s at contact for 0.3 asked)
-FLARE_LEAD_M = 0.1
+# descent_mps was flown off onto the deck (SIH's truth: 0.54 m/s at contact for 0.3 asked;
+# with 0.3 m/s and a 0.1 m lead still 0.33-0.56 m/s over seven flights)
+FLARE_LEAD_M = 0.05
 
 
 def judge_delivery(

@@ -421,7 +421,7 @@ class ContactWatch:
     stopped."""
 
     touch_height_m: float = 0.02
-    push_m: float = 0.08
+    push_m: float = 0.04  # under the flare's lead (bridge.terminal.FLARE_LEAD_M)
     still_mps: float = 0.05
     hold_s: float = 0.3
     window_s: float = 0.5
