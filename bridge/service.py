@@ -1062,7 +1062,10 @@ class Mission:
                 return
             # the guidance delivered: the gate's first judgement (reported), then this
             # same cycle flies the terminal phase, descending only while the gate allows
-            window = self._approach_window.judged(case.theta_d) if self._gnss_on else None
+            # uncoupled vehicles (the keeper on) wander by centimetres about their references
+            # and GNSS estimates by as much: the approach is judged over its last stretch
+            windowed = self._gnss_on or self.cycle.keeper_on
+            window = self._approach_window.judged(case.theta_d) if windowed else None
             self.gate = judge_delivery(
                 case, cfg.los_terminal_deg, t, f, g, eng, cycle.reference, cfg.gate_angle_deg,
                 window, cfg.approach_tol_deg,

@@ -57,12 +57,11 @@ from sim_autopilot.geo import DEFAULT_ORIGIN
 from sim_autopilot.params import SPEC_BY_NAME, ParamStore
 from sim_autopilot.px4_sitl import HOST, Px4Ports, Px4Sitl, place_formation
 from sim_autopilot.setpoint import Setpoint, parse_setpoint
-from sim_autopilot.vehicle import Targets, Vehicle
+from sim_autopilot.vehicle import G, Targets, Vehicle
 from sim_autopilot.world import Start, World
 
 mavlink = mavutil.mavlink
 SEQ_S = 10.0
-YAW_ERROR_SIGN = 1.0
 HOVER_DOWN = -5.0  # take-off target, m above the start
 MASK_POS_VZ = 3520
 MASK_VEL_XY_ALT = 0b1101_1110_0011  # 3555: vx, vy, z
@@ -131,6 +130,8 @@ class Trace:
     truth: list[tuple[float, Vec3, Vec3]] = field(default_factory=list)  # (t rel, ned, vel)
     est: list[tuple[float, Vec3, Vec3]] = field(default_factory=list)  # PX4's own estimate
     yaw: list[tuple[float, float, float]] = field(default_factory=list)  # (t, true, estimated)
+    # (t, true (roll, pitch, yaw), estimated (roll, pitch, yaw)) [rad]: the attitude error
+    att: list[tuple[float, Vec3, Vec3]] = field(default_factory=list)
     on_ground: bool = False
     gaps: int = 0  # LOCAL_POSITION_NED intervals > 45 ms of PX4 time (the stream's gaps)
     skipped: int = 0  # LOCAL_POSITION_NED superseded before we answered (our loop behind)
@@ -155,6 +156,7 @@ class Px4Offboard:
         self.custom_mode = 0
         self.params: dict[str, float] = {}
         self.yaw: float | None = None
+        self.rpy: Vec3 | None = None  # ATTITUDE (roll, pitch, yaw), PX4's estimate
         self.yaw_hold: float | None = None  # send this yaw instead of ignoring yaw
         self.acks: list[tuple[int, int]] = []
         self.gaps = 0  # LOCAL_POSITION_NED arriving > 2 periods after the previous one
@@ -191,6 +193,7 @@ class Px4Offboard:
                 self.acks.append((m.command, m.result))
             elif t == "ATTITUDE":
                 self.yaw = m.yaw
+                self.rpy = (m.roll, m.pitch, m.yaw)
             elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
                 self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.custom_mode = m.custom_mode
@@ -216,7 +219,7 @@ class Px4Offboard:
                 self.command(511, 32, 20000)  # LOCAL_POSITION_NED at 50 Hz
             if self.poll(0.2) and self.lpn is not None:
                 self.command(511, 32, 20000)
-                self.command(511, 30, 50000)  # ATTITUDE at 20 Hz
+                self.command(511, 30, 20000)  # ATTITUDE at 50 Hz (the attitude error)
                 return
         raise TimeoutError(f"PX4 instance {self.ports.instance}: no LOCAL_POSITION_NED")
 
@@ -250,6 +253,37 @@ def quat_yaw(q: Sequence[float]) -> float:
     """Yaw [rad] of a (w, x, y, z) quaternion."""
     w, x, y, z = q
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quat_rpy(q: Sequence[float]) -> Vec3:
+    """(roll, pitch, yaw) [rad], ZYX Euler angles of a (w, x, y, z) body-to-NED quaternion."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    return roll, pitch, quat_yaw(q)
+
+
+Mat3 = tuple[Vec3, Vec3, Vec3]
+
+
+def rpy_matrix(rpy: Sequence[float]) -> Mat3:
+    """Body-to-NED rotation of ZYX Euler angles (roll, pitch, yaw)."""
+    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
+    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
+    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+    return (
+        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        (-sp, cp * sr, cp * cr),
+    )
+
+
+def attitude_error(true_rpy: Sequence[float], est_rpy: Sequence[float]) -> Mat3:
+    """R_true R_est^T: where a thrust PX4 aims in its estimated frame really points."""
+    a, b = rpy_matrix(true_rpy), rpy_matrix(est_rpy)
+    return tuple(  # type: ignore[return-value]
+        tuple(sum(a[i][k] * b[j][k] for k in range(3)) for j in range(3)) for i in range(3)
+    )
 
 
 def _absolute(cmd: Command, p0: Vec3) -> Command:
@@ -351,6 +385,8 @@ def _fly_one(sitl: Px4Sitl, i: int, link: Px4Offboard, name: str) -> Trace:
             truth = sitl.truth.latest(i)
             if truth is not None and link.yaw is not None:
                 trace.yaw.append((t, quat_yaw(truth.quat), link.yaw))
+            if truth is not None and link.rpy is not None:
+                trace.att.append((t, quat_rpy(truth.quat), link.rpy))
         samples = [s for j, s in rec if j == i]
     trace.truth = [(s.t_s - trace.t0_s, s.ned, s.vel_ned) for s in samples]
     trace.gaps, trace.skipped = link.gaps - gaps0, link.skipped - skipped0
@@ -379,8 +415,9 @@ def _interp(series: list[tuple[float, Vec3, Vec3]], t: float, j: int) -> tuple[i
     return j, p, v  # type: ignore[return-value]
 
 
-def _yaw_index(yaw: list[tuple[float, float, float]], t: float, j: int) -> int:
-    while j + 1 < len(yaw) and yaw[j + 1][0] <= t:
+def _index(series: Sequence[tuple[float, ...]], t: float, j: int) -> int:
+    """The last sample at or before t, searching forward from j."""
+    while j + 1 < len(series) and series[j + 1][0] <= t:
         j += 1
     return j
 
@@ -394,7 +431,8 @@ def replay(
     (so the emulator, which knows its state exactly, aims where PX4 aimed). With
     `estimate_error` the emulator's controller sees its true state plus PX4's recorded
     estimation error (PX4's LOCAL_POSITION_NED minus SIH's truth, both relative to the
-    start) and its heading error (the thrust rotated by estimated minus true yaw): the part
+    start) and its attitude error (the thrust PX4 aims in its estimated attitude lands
+    rotated by R_true R_est^T; only the heading where the trace has no roll and pitch): the part
     of PX4's motion that comes from its EKF, replayed as an input, so what is left is the
     difference of controller and dynamics alone."""
     if not trace.truth or not trace.sent:
@@ -403,9 +441,14 @@ def replay(
     shift = tuple(ned0[k] - trace.p0_local[k] for k in range(3))
     ground = ned0[2] if trace.on_ground else ned0[2] + 100.0
     world = World([Start(tuple(ned0), tuple(vel0))], [params.get("SIM_MASS", 1.0)], ground_z=ground)
-    store = ParamStore({k: v for k, v in params.items() if k in SPEC_BY_NAME})
-    vehicle = Vehicle(store, seed=0)
     use_err = estimate_error and len(trace.est) > 1 and len(trace.truth) > 1
+    values = {k: v for k, v in params.items() if k in SPEC_BY_NAME}
+    if use_err:
+        # the emulator's random hover bias stands for what the recorded estimation error
+        # now replays (EKF2's tilt error is most of it): not both
+        values["SIM_BIAS_STD"] = 0.0
+    store = ParamStore(values)
+    vehicle = Vehicle(store, seed=0)
     je = jt = jy = 0
     out: list[tuple[float, Vec3]] = []
     k_sent = 0
@@ -443,10 +486,17 @@ def replay(
                 v_est[k] += ve[k] - vt[k]
         targets = Targets(sp.pos, sp.vel, sp.acc, None, None)
         thrust = vehicle.actuate(p_est, v_est, targets, dt, world.grounded[0])
-        if use_err and trace.yaw and YAW_ERROR_SIGN:
-            # PX4 tilts in its estimated frame: the thrust lands rotated by -(yaw error)
-            jy = _yaw_index(trace.yaw, t, jy)
-            d = YAW_ERROR_SIGN * (trace.yaw[jy][2] - trace.yaw[jy][1])
+        if use_err and trace.att:
+            # PX4 tilts in its estimated frame: its thrust lands rotated by the attitude error
+            jy = _index(trace.att, t, jy)
+            m = attitude_error(trace.att[jy][1], trace.att[jy][2])
+            f = (thrust[0], thrust[1], thrust[2] - G)  # the rotor thrust, gravity apart
+            thrust = [sum(m[i][k] * f[k] for k in range(3)) for i in range(3)]
+            thrust[2] += G
+        elif use_err and trace.yaw:
+            # heading error only: the thrust lands rotated by -(yaw error)
+            jy = _index(trace.yaw, t, jy)
+            d = trace.yaw[jy][2] - trace.yaw[jy][1]
             c, s_ = math.cos(d), math.sin(d)
             thrust = [c * thrust[0] + s_ * thrust[1], -s_ * thrust[0] + c * thrust[1], thrust[2]]
         world.step(dt, [thrust], [store["SIM_KDV"]], [[0.0, 0.0, 0.0]])
@@ -503,6 +553,7 @@ def load_traces(path: str) -> tuple[list[Trace], dict[str, float]]:
         tr.truth = [(t, tuple(p), tuple(v)) for t, p, v in d["truth"]]
         tr.est = [(t, tuple(p), tuple(v)) for t, p, v in d.get("est", [])]
         tr.yaw = [tuple(y) for y in d.get("yaw", [])]
+        tr.att = [(t, tuple(a), tuple(b)) for t, a, b in d.get("att", [])]
         tr.gaps, tr.skipped = d.get("gaps", 0), d.get("skipped", 0)
         tr.answered = d.get("answered", len(tr.sent))
         traces.append(tr)

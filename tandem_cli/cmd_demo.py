@@ -18,6 +18,9 @@ a stock PX4 SIH quadrotor (45 deg, drag 1.0 /s, 12 m/s, 5 m/s^2), for which the 
 derates or refuses the paper's mission with the numbers (guidance/envelope.py).
 
 `--px4 DIR` flies the PX4 scenarios on real PX4 SITL (SIH) instead: `tandem_cli.px4_demo`.
+`--predict` flies the same PX4 missions on the emulator, as its prediction of `--px4`:
+stock `px4` response (unless --vehicle-param), no payload coupling, the gate settings of
+`--px4`, lockstep.
 """
 
 from __future__ import annotations
@@ -25,8 +28,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+from bridge.mission_config import MissionConfig
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.service import Outcome
 from tandem_cli import px4_demo
@@ -58,7 +63,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="emulator + platform + bridge: fly the paper's missions")
     p.add_argument("--moving", action="store_true", help="also fly the maneuvering case M1")
     p.add_argument("--response", default="px4", choices=("ideal", "lag", "px4"))
-    p.add_argument("--coupling", default="rigid", choices=("none", "rigid"))
+    p.add_argument(
+        "--coupling",
+        default=None,
+        choices=("none", "rigid"),
+        help="payload coupling of the emulated vehicles (default rigid; none with --predict)",
+    )
     p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
     add_one_link_argument(p)
     p.add_argument(
@@ -89,11 +99,18 @@ def fly_emulated(
     airborne: bool = False,
     engage_airborne: bool = False,
     emulator_extra: tuple[str, ...] = (),
+    params: tuple[str, ...] | None = None,
+    adjust: Callable[[MissionConfig], MissionConfig] | None = None,
 ) -> Outcome:
-    """One flight against a fresh emulator and platform publisher; both stopped after."""
+    """One flight against a fresh emulator and platform publisher; both stopped after.
+
+    params: the emulated vehicles' parameters (default: --vehicle-param, else the capable
+    quadrotor of the paper's missions); adjust: a last change to the mission settings."""
     case = load_case(scenario, case_name, args.law)
     lockstep = not getattr(args, "realtime", False)
     cfg = mission_config(args, case, lockstep=lockstep, engage_airborne=engage_airborne)
+    if adjust is not None:
+        cfg = adjust(cfg)
     key, require = signing_from_args(args)
     if key is not None:  # the emulator signs too and refuses what is not signed
         emulator_extra = (*emulator_extra, "--signing-key", args.signing_key, "--require-signing")
@@ -108,9 +125,10 @@ def fly_emulated(
         sysids,
     )
     if args.vehicle_param is not None:
-        params: tuple[str, ...] = tuple(args.vehicle_param)
-    else:  # the drag figure belongs to the px4 response only
+        params = tuple(args.vehicle_param)
+    elif params is None:  # the drag figure belongs to the px4 response only
         params = VEHICLE_PARAMS if args.response == "px4" else VEHICLE_PARAMS[:-1]
+    coupling = getattr(args, "coupling", None) or "rigid"
     helpers = []
     try:
         helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
@@ -120,7 +138,7 @@ def fly_emulated(
                 case_name,
                 (pa, pb),
                 args.response,
-                args.coupling,
+                coupling,
                 lockstep=lockstep,
                 airborne=airborne,
                 altitude_m=args.altitude,
@@ -155,14 +173,27 @@ def run(args: argparse.Namespace) -> int:
     except (OutputExistsError, ValueError) as exc:
         print(f"tandem demo: {exc}", file=sys.stderr)
         return 2
+    if args.px4 and args.predict:
+        print("tandem demo: --predict: the emulator's prediction, not with --px4", file=sys.stderr)
+        return 2
     if args.px4:
         return px4_demo.run(args, root)
-    if args.scenario or args.case:
-        print("tandem demo: --scenario/--case: only with --px4", file=sys.stderr)
+    if (args.scenario or args.case) and not args.predict:
+        print("tandem demo: --scenario/--case: only with --px4 or --predict", file=sys.stderr)
         return 2
-    flights = [STATIONARY] + ([MOVING] if args.moving else [])
-    if args.vehicle_param is None:
-        print(f"emulated vehicles: {' '.join(VEHICLE_PARAMS)} ({WHY_PARAMS})")
+    params: tuple[str, ...] | None = None
+    adjust = None
+    if args.predict:  # what `--px4` flies, on stock emulated vehicles
+        flights = px4_demo.flights(args)
+        params, adjust = (), px4_demo.predicted_mission
+        args.coupling = args.coupling or "none"
+        if args.vehicle_param is None:
+            print("emulated vehicles: the px4 response's stock PX4 SIH values (--predict)")
+    else:
+        flights = [STATIONARY] + ([MOVING] if args.moving else [])
+        if args.vehicle_param is None:
+            print(f"emulated vehicles: {' '.join(VEHICLE_PARAMS)} ({WHY_PARAMS})")
+    args.coupling = args.coupling or "rigid"
     ok = True
     t0 = time.monotonic()
     for scenario, case_name in flights:
@@ -174,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
             + (", one link" if args.one_link else "")
         )
         try:
-            outcome = fly_emulated(args, scenario, case_name, out)
+            outcome = fly_emulated(args, scenario, case_name, out, params=params, adjust=adjust)
         except (RuntimeError, ValueError) as exc:
             print(f"tandem demo: {case_name}: {exc}", file=sys.stderr)
             return 2

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.links import AutopilotLink
+from bridge.mission_config import MissionConfig
 from bridge.service import Outcome
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
 from sim_autopilot.px4_sitl import Home, Px4Ports, Px4Sitl, TruthSample, place_formation
@@ -53,8 +54,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--px4", metavar="DIR", help="fly real PX4 SITL (SIH) from DIR")
     g.add_argument("--px4-instance-base", type=int, default=0, metavar="N")
     g.add_argument("--px4-param", action="append", default=[], metavar="NAME=VALUE")
-    g.add_argument("--scenario", help="with --px4: the scenario (default px4-stationary)")
-    g.add_argument("--case", help="with --px4: the case (default thetaL-90)")
+    g.add_argument(
+        "--predict",
+        action="store_true",
+        help="the emulator's prediction of --px4: the same missions and gate settings, "
+        "stock px4-response vehicles, no payload coupling, lockstep",
+    )
+    g.add_argument(
+        "--scenario", help="with --px4 or --predict: the scenario (default px4-stationary)"
+    )
+    g.add_argument("--case", help="with --px4 or --predict: the case (default thetaL-90)")
 
 
 @dataclass(frozen=True)
@@ -171,22 +180,41 @@ PX4_APPROACH_DEG = 5.0
 PX4_TERMINAL_RADIUS_M = 0.5
 
 
-def fly_px4(
-    args: argparse.Namespace, scenario: str, case_name: str, out: Path, log: Any = print
-) -> tuple[Outcome, TruthReport]:
-    """One mission on two fresh PX4 SIH instances; everything stopped after."""
-    case = load_case(scenario, case_name, args.law)
-    cfg = mission_config(args, case, lockstep=False)
-    # real vehicles are judged at 2 deg (landing, link and LOS angle; docs/formation.md):
-    # GNSS noise alone moves the measured angles by tenths of a degree at delivery range
-    cfg = replace(
+def real_vehicle_mission(cfg: MissionConfig) -> MissionConfig:
+    """The gate settings `tandem demo --px4` flies (and `--predict` predicts) with.
+
+    Real vehicles are judged at 2 deg (landing, link and LOS angle; docs/formation.md):
+    GNSS noise alone moves the measured angles by tenths of a degree at delivery range."""
+    return replace(
         cfg,
         gate_angle_deg=max(cfg.gate_angle_deg, PX4_GATE_DEG),
         los_terminal_deg=max(cfg.los_terminal_deg, PX4_GATE_DEG),
         approach_tol_deg=cfg.approach_tol_deg or PX4_APPROACH_DEG,
         r_terminal_m=cfg.r_terminal_m
-        or (PX4_TERMINAL_RADIUS_M if case.kind == "maneuvering" else None),
+        or (PX4_TERMINAL_RADIUS_M if cfg.case.kind == "maneuvering" else None),
     )
+
+
+def predicted_mission(cfg: MissionConfig) -> MissionConfig:
+    """What `--predict` flies on the emulator: `real_vehicle_mission` with the formation
+    keeper and the GNSS correction on, as PX4 gets them ("auto" turns both off for the
+    emulator, whose estimates are exact)."""
+    return replace(real_vehicle_mission(cfg), keeper="on", gnss_correction="on")
+
+
+def flights(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """The (scenario, case) pairs of `tandem demo --px4` / `--predict`."""
+    if args.scenario or args.case:
+        return [(args.scenario or STATIONARY[0], args.case or STATIONARY[1])]
+    return [STATIONARY] + ([MOVING] if args.moving else [])
+
+
+def fly_px4(
+    args: argparse.Namespace, scenario: str, case_name: str, out: Path, log: Any = print
+) -> tuple[Outcome, TruthReport]:
+    """One mission on two fresh PX4 SIH instances; everything stopped after."""
+    case = load_case(scenario, case_name, args.law)
+    cfg = real_vehicle_mission(mission_config(args, case, lockstep=False))
     log(f"gate tolerances for real vehicles: {cfg.gate_angle_deg:g} deg (angles), "
         f"{cfg.los_terminal_deg:g} deg (LOS), {cfg.approach_tol_deg:g} deg (a stationary "
         "approach judged on GNSS estimates over its last 1.2 m)")  # fmt: skip
@@ -262,13 +290,9 @@ def truth_lines(t: TruthReport) -> str:
 
 def run(args: argparse.Namespace, root: Path) -> int:
     """The --px4 branch of `tandem demo` (root: the run directory)."""
-    if args.scenario or args.case:
-        flights = [(args.scenario or STATIONARY[0], args.case or STATIONARY[1])]
-    else:
-        flights = [STATIONARY] + ([MOVING] if args.moving else [])
     ok = True
     t0 = time.monotonic()
-    for scenario, case_name in flights:
+    for scenario, case_name in flights(args):
         out = root / case_name
         out.mkdir(parents=True, exist_ok=True)
         print(

@@ -9,13 +9,12 @@ import math
 
 from sim_autopilot.calibration import compare, emulator_params, fly_px4, replay
 
-# RMS bounds on the model (PX4's estimation error replayed), per closed-loop sequence.
-# Target 0.3 m. Measured over eight flights: take-off 0.06-0.13, circle 0.06-0.14, velocity
-# step 0.21-0.31 in six, 0.61 in two: what varies is PX4's EKF (its along-track velocity
-# error), hence the margin on the velocity step.
-CLOSED_LOOP_RMS_M = {"takeoff": 0.3, "circle": 0.3, "vel_step": 0.8}
-# Open loop (accel) and the prediction without PX4's estimation error: 0.1-2.0 m measured,
-# dominated by PX4's estimator, at most 18 % of how far PX4 went; bounded at 30 % of that
+# RMS bound on the model (PX4's estimation error, attitude included, replayed): issue 11's
+# 0.3 m on every sequence. Measured in two flights: take-off 0.04-0.05, velocity step
+# 0.20-0.22, accel 0.07, circle 0.04-0.07 (docs/px4-calibration.md).
+MODEL_RMS_M = 0.3
+# The prediction without PX4's estimation error: 1.0-1.4 m measured, EKF2's tilt and
+# velocity error integrated, at most 18 % of how far PX4 went; bounded at 30 % of that
 # (at least 1 m) so that a broken model or harness fails (without drag: several times it).
 LOOSE_FRACTION = 0.3
 
@@ -47,7 +46,7 @@ def test_emulator_predicts_px4(px4_factory) -> None:
     )
     for name, (model, plain, _) in rows.items():
         loose = max(1.0, LOOSE_FRACTION * model.px4_travel_m)
-        assert model.rms_m < CLOSED_LOOP_RMS_M.get(name, loose), f"{name}\n{table}"
+        assert model.rms_m < MODEL_RMS_M, f"{name}\n{table}"
         assert plain.rms_m < loose, f"{name}\n{table}"
     # PX4 really flew them (~23 m in the velocity step, 5 m up in the take-off)
     up = by_name["takeoff"].truth[0][1][2] - by_name["takeoff"].truth[-1][1][2]
