@@ -197,12 +197,13 @@ class Mission:
         self.contacts = {link.name: ContactWatch() for link in self.links}
         self._first_contact: Formation | None = None
         self._touched_at: dict[str, np.ndarray] = {}
+        self._deck_at_touch: dict[str, np.ndarray] = {}  # the platform's position then
         # the landing after it: each vehicle's settle watch, descent reference, press point
         self._settled: dict[str, ContactWatch] = {}
         self._land_ref: dict[str, float] = {}
         self._pressed: dict[str, np.ndarray] = {}
         self._approach: tuple[float | None, float | None] = (None, None)  # at delivery (deg)
-        # a stationary platform's final approach, judged over its last 1.2 m where the
+        # a stationary platform's final approach, judged over its last 3 m where the
         # states are GNSS estimates (at delivery range their heading and LOS are noise);
         # with exact states (the emulator) the guided formation's at delivery
         self._approach_window = ApproachWindow()
@@ -923,7 +924,7 @@ class Mission:
             pa, va, pb, vb = self._positions()
             self._record_latency()
             m = Measured(pa, va, pb, vb, pp, vp, ap)
-            self._check_geometry(pa, pb)
+            self._check_geometry(*self._on_deck(pa, pb, pp))
             timer.lap("state")
             if self.state == st.TAKEOFF:
                 self._takeoff_cycle(pa, pb, target_down, va, vb)
@@ -954,6 +955,27 @@ class Mission:
             _raise(safety.non_finite_telemetry(link.name, link.kin.pos, link.kin.vel))
             if self.state in st.OFFBOARD_REQUIRED:
                 _raise(safety.left_offboard(link.name, link.mode == OFFBOARD, mode_name(link.mode)))
+
+    def _on_deck(
+        self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A and B for the link and geofence checks: a vehicle in contact with the deck
+        is where it touched it, carried with the deck since. On the ground its estimate
+        drifts while it stands still: on PX4 SIH two vehicles on the deck read 2.06 ->
+        2.50 m apart within 4 s (GNSS-corrected) and the link-stretch trigger held a
+        delivered payload."""
+        if self.state not in (st.TERMINAL, st.LAND):
+            return pa, pb
+        out = []
+        for name, p in (("A", pa), ("B", pb)):
+            touched = self._touched_at.get(name)
+            if touched is None:
+                out.append(p)
+                continue
+            carried = touched.copy()
+            carried[:2] += np.asarray(pp, dtype=float)[:2] - self._deck_at_touch[name][:2]
+            out.append(carried)
+        return out[0], out[1]
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
@@ -1118,12 +1140,11 @@ class Mission:
         if self.tgate.phase != DESCEND:  # contacts count within one descent
             if any(c.in_contact for c in self.contacts.values()):
                 self.contacts = {link.name: ContactWatch() for link in self.links}
-                self._first_contact, self._touched_at = None, {}
+                self._first_contact, self._touched_at, self._deck_at_touch = None, {}, {}
             return
         pa, va, pb, vb = self._raw
-        raw = Formation.measured(
-            Measured(pa, va, pb, vb, *self._platform_now()), self.case.link.sigma
-        )
+        deck_now = self._platform_now()
+        raw = Formation.measured(Measured(pa, va, pb, vb, *deck_now), self.case.link.sigma)
         for link, p, v in ((self.a, pa, va), (self.b, pb, vb)):
             w = self.contacts[link.name]
             was = w.in_contact
@@ -1133,6 +1154,7 @@ class Mission:
             )  # fmt: skip
             if w.in_contact and not was:
                 self._touched_at[link.name] = np.array(p, dtype=float)
+                self._deck_at_touch[link.name] = np.array(deck_now[0], dtype=float)
                 self._event(
                     f"{link.name}: on the deck ({w.how}; descending "
                     f"{w.vz_contact_mps:.2f} m/s before)"

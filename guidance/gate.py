@@ -357,15 +357,15 @@ class ApproachWindow:
 
     each against theta_d (the LOS from U to the platform, eq:thetaL)."""
 
-    # the window: the last 1.2 m. The reference simulations of scenarios/px4-stationary
-    # still turn at 1.5 m (judged there: thetaL-45 3.6 deg, thetaL-180 0.55 deg; at 1.2 m
-    # both under 0.25 deg); the paper law's velocity heading chatters by +-20-40 deg about
-    # a straight track. On PX4 SIH a GNSS-corrected U is a few cm off the truth: over
-    # this stretch that is 2-3 deg (one thetaL-90 flight: judged -4.2 deg, the truth's
-    # mean LOS over 1.5-0.5 m -2.1 deg)
-    r_far: float = 1.2  # m
+    # the window: the last 3 m. A GNSS-corrected U is a few cm off the truth and each PX4
+    # wanders a few cm about its reference; over a 1.2 m window that was 2-6 deg against
+    # SIH's truth in five thetaL-90 flights (the reference's own track 0.2 deg), over 3 m
+    # 0.4-1.9 deg (the same flights re-judged). The line of sight must have converged by
+    # then: scenarios/px4-stationary.toml's beta2 0.3 has it within 0.1 deg at 3 m in all
+    # four cases (at 0.1, thetaL-45 was still turning at 1.5 m)
+    r_far: float = 3.0  # m
     r_near: float = 0.15  # m
-    r_los: float = 0.6  # m
+    r_los: float = 1.0  # m
     min_span_m: float = 0.6  # a shorter stretch is not judged (None)
     _pts: list[tuple[float, float, float, float]] = field(default_factory=list)
 

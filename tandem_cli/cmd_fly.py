@@ -141,9 +141,10 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         "--approach-tol",
         type=float,
         default=None,
-        help="a stationary approach judged over its last 1.2 m on GNSS estimates (real "
-        "vehicles): its landing-angle and LOS tolerance [deg] (default: --gate-angle-tol "
-        "and --los-tol; 5 for PX4 SIH, whose estimates make the judgement +-3 deg)",
+        help="a stationary approach judged over its last 3 m on GNSS estimates (real "
+        "vehicles) or uncoupled ones: its landing-angle and LOS tolerance [deg] (default: "
+        "--gate-angle-tol and --los-tol; 3 for PX4 SIH, whose estimates make the "
+        "judgement +-3 deg)",
     )
     p.add_argument(
         "--max-attempts",

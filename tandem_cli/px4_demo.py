@@ -170,10 +170,11 @@ def _entered(outcome: Outcome, state: str) -> float | None:
 
 
 PX4_GATE_DEG = 2.0  # the gate's angle tolerances on real vehicles (issue 11's targets)
-# a stationary approach judged on SIH's GNSS-corrected estimates over its last 1.2 m: the
-# estimate's track was 3.0 deg off the truth's in one flight (docs/formation.md), so a
-# 2 deg judgement refused approaches whose truth was 1.0 deg off; the truth still decides
-PX4_APPROACH_DEG = 5.0
+# a stationary approach judged on SIH's GNSS-corrected estimates over its last 3 m: the
+# estimate's track was -2.9 to 1.9 deg off the truth's in nine flights (docs/formation.md),
+# so a 2 deg judgement would refuse approaches whose truth was within it; 3 deg still
+# refuses a gross miss (the estimates read -1.0 to 1.6 deg in those flights)
+PX4_APPROACH_DEG = 3.0
 # over a moving platform two PX4 wander 0.3-0.5 m about their references: the guidance's
 # own range never got under 0.3 m in 90 s of M1 (measured); the terminal tracking law takes
 # over at 0.5 m and the gate's 0.1 m entry radius still decides the descent
@@ -217,7 +218,7 @@ def fly_px4(
     cfg = real_vehicle_mission(mission_config(args, case, lockstep=False))
     log(f"gate tolerances for real vehicles: {cfg.gate_angle_deg:g} deg (angles), "
         f"{cfg.los_terminal_deg:g} deg (LOS), {cfg.approach_tol_deg:g} deg (a stationary "
-        "approach judged on GNSS estimates over its last 1.2 m)")  # fmt: skip
+        "approach judged on GNSS estimates over its last 3 m)")  # fmt: skip
     origin: Origin = DEFAULT_ORIGIN
     starts = case_starts(case, args.altitude, airborne=False)
     homes = place_formation(origin, [s[0][:2] for s in starts])

@@ -10,6 +10,7 @@ import pytest
 from bridge_helpers import MANEUVERING, case_of, fly_in_process
 
 NEAR_M = 1.0  # "within 1 m of the deck" (deck at NED down 0)
+DRIFT_MPS = 20.0  # an estimate running off on the deck
 
 
 def _near(emu) -> bool:
@@ -110,3 +111,28 @@ def test_platform_maneuver_near_the_deck_goes_around(tmp_path, fault: str) -> No
         _held_above_the_deck(fl)
     else:
         assert td["attempt"] >= 2 and td["soft"]
+
+
+def test_an_estimate_drifting_on_the_deck_does_not_hold_a_delivered_payload(tmp_path):
+    """On the ground PX4's estimate drifts while the vehicle stands still (SIH: two
+    vehicles on the deck read 2.06 -> 2.50 m apart within 4 s, the link-stretch trigger
+    held a delivered payload). A vehicle in contact counts where it touched the deck,
+    carried with the deck: A's estimate running off once it stands on the moving deck
+    (fast: the emulator's vehicles settle within a tenth of a second) is not a stretched
+    link, and the landing completes."""
+
+    def drift_when_down(emu, record) -> bool:
+        if not emu.truth(0).on_ground:
+            return False
+        record["t_s"] = emu.time_ms / 1000.0
+        emu.set_position_drift(0, (0.0, DRIFT_MPS, 0.0))
+        return True
+
+    fl = _fly(tmp_path, inject=drift_when_down)
+    s = fl.outcome.summary
+    assert "t_s" in fl.injected, "A never stood on the deck"
+    assert fl.outcome.state == "DONE" and fl.outcome.delivered, fl.outcome.reason
+    assert not s["hard_landing"]
+    # the drift ran long enough to have stretched the link's estimate past its tolerance
+    drifted_m = DRIFT_MPS * (fl.emu.time_ms / 1000.0 - fl.injected["t_s"])
+    assert drifted_m > 0.5, drifted_m

@@ -167,8 +167,8 @@ def _approach(theta_d: float, track_deg: float, bias: tuple[float, float], noise
     rng = __import__("numpy").random.default_rng(7)
     w = ApproachWindow()
     heading = theta_d + math.radians(track_deg)
-    for k in range(400):  # from 3 m to 0 m
-        d = 3.0 * (1.0 - k / 400)
+    for k in range(400):  # from 4 m (beyond the window) to 0 m
+        d = 4.0 * (1.0 - k / 400)
         ux = -d * math.cos(heading) + bias[0] + noise * rng.standard_normal()
         uy = -d * math.sin(heading) + bias[1] + noise * rng.standard_normal()
         w.add((ux, uy), (0.0, 0.0))
@@ -187,7 +187,8 @@ def test_approach_window_judges_the_track_not_the_last_instant(theta_d_deg: floa
     perp = (-math.sin(th) * 0.1, math.cos(th) * 0.1)
     ang, los = _approach(th, 0.0, perp, 0.0)
     assert abs(ang) < 1e-6
-    assert 0.1 / 1.2 < math.radians(abs(los)) < 0.1 / 0.6  # b / r over the LOS part
+    w = ApproachWindow()
+    assert 0.1 / w.r_far < math.radians(abs(los)) < 0.1 / w.r_los  # b / r over the LOS part
     ang, _ = _approach(th, 0.0, (0.0, 0.0), 0.02)  # 2 cm of white noise per sample
     assert abs(ang) < 1.0
 

@@ -9,7 +9,7 @@ platform's published state, and `judge` computes, from ground truth only:
 - link_rms_m / link_worst_m: | |A-B| - L | from engagement to touchdown,
 - touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
 - link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
-  true track of U while the range runs 1.2..0.15 m, guidance.gate.ApproachWindow, with
+  true track of U while the range runs 3..0.15 m, guidance.gate.ApproachWindow, with
   approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
   velocity relative to the platform's heading over the last second before delivery).
 """
@@ -37,6 +37,7 @@ from guidance.scenarios import load_scenario
 from sim_autopilot.geo import DEFAULT_ORIGIN
 from sim_autopilot.px4_sitl import Px4Sitl, float32, place_home
 from tandem_cli.procs import start_platform
+from tandem_cli.px4_demo import PX4_APPROACH_DEG, PX4_GATE_DEG
 
 
 def free_tcp_port() -> int:
@@ -128,7 +129,10 @@ class Outcome:
 # the gate's tolerances for real vehicles (issue 11's targets, docs/formation.md): landing and
 # link angle within 2 deg; LOS within 2 deg (at the few centimetres of the delivery range
 # GNSS noise alone moves the measured line of sight by tenths of a degree)
-PX4_GATE = ("--gate-angle-tol", "2", "--los-tol", "2", "--approach-tol", "5")
+PX4_GATE = (
+    *("--gate-angle-tol", f"{PX4_GATE_DEG:g}", "--los-tol", f"{PX4_GATE_DEG:g}"),
+    *("--approach-tol", f"{PX4_APPROACH_DEG:g}"),  # the approach over its last 3 m
+)
 # a loaded test machine stalls the bridge for up to ~1.5 s (the telemetry timeout below):
 # the prediction bound follows it, so a stall ends in the telemetry hold, not a stale guess
 PX4_STALL = ("--prediction-bound", "1.5")

@@ -20,7 +20,9 @@ from tandem_cli.px4_demo import PX4_TERMINAL_RADIUS_M
 
 STATIONARY = "scenarios/px4-stationary.toml"
 MANEUVERING = "scenarios/px4-maneuvering.toml"
-APPROACH_BOUND_DEG = 10.0  # not issue 11's 2 deg (see _check_delivered)
+# the approach over its last 3 m: -2.8 to 1.9 deg on SIH's truth in nine flights of the
+# four cases, mostly within issue 11's 2 deg (see _check_delivered)
+APPROACH_BOUND_DEG = 4.0
 # the link angle at touchdown: the gate's descent abort (max(5, 2.5 x 2 deg)), not issue
 # 11's 2 deg, which 2 of 6 touchdowns on PX4 SIH missed (2.4, 3.2 deg): a 2 m link's angle
 # from GNSS-corrected positions ~8 cm apart from the truth is ~2 deg uncertain
@@ -32,11 +34,12 @@ def _check_delivered(f, fig: dict[str, float]) -> None:
     """Delivered softly onto the deck within issue 11's targets, or else never onto the
     deck: the gate refused it and both vehicles confirmed a hold in the air (the test says
     so). Never a touchdown outside the targets, a hold for any other reason, or a
-    formation off its ground-truth bounds. One target is not met on PX4 SIH: the approach
-    angle. Over the last 1.2 m the formation creeps in at ~0.08 m/s while each PX4 wanders
-    by centimetres about its setpoint, and the truth's approach was -1.0 to 6.3 deg off in
-    five thetaL-90 flights; the bound below catches a gross miss, not issue 11's 2 deg.
-    The link angle at touchdown likewise (LINK_BOUND_DEG)."""
+    formation off its ground-truth bounds. One target is not always met on PX4 SIH: the
+    approach angle. Judged over the last 3 m, where the line of sight has converged, the
+    GNSS-corrected estimate of U drifts from the truth by up to ~0.15 m across the track
+    (about 20 s), so the truth's approach was -2.8 to 1.9 deg off in nine flights; the
+    bound is APPROACH_BOUND_DEG, not issue 11's 2 deg. The link angle at touchdown likewise
+    (LINK_BOUND_DEG)."""
     s = f.outcome.summary
     assert fig["link_rms_m"] < 0.2, fig
     assert fig["link_worst_m"] < 0.4, fig
