@@ -608,7 +608,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{c.name:10} {c.rms_m:6.2f} {c.worst_m:6.2f} | {ce.rms_m:6.2f} {ce.worst_m:6.2f} | "
             f"{c.px4_travel_m:7.1f}m"
         )
-    print("* with PX4's recorded estimation error (position, velocity, heading) replayed")
+    print("* with PX4's recorded estimation error (position, velocity, attitude) replayed")
     for tr in traces:
         print(
             f"  {tr.name}: {tr.answered} setpoints, {tr.skipped} telemetry samples skipped "

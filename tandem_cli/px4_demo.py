@@ -171,9 +171,9 @@ def _entered(outcome: Outcome, state: str) -> float | None:
 
 PX4_GATE_DEG = 2.0  # the gate's angle tolerances on real vehicles (issue 11's targets)
 # a stationary approach judged on SIH's GNSS-corrected estimates over its last 3 m: the
-# estimate's track was -2.9 to 1.9 deg off the truth's in nine flights (docs/formation.md),
-# so a 2 deg judgement would refuse approaches whose truth was within it; 3 deg still
-# refuses a gross miss (the estimates read -1.0 to 1.6 deg in those flights)
+# estimate's track was 0 to 2.9 deg off the truth's in seven flights (docs/formation.md);
+# 3 deg refuses a gross miss (the estimates read -1.0 to 0.4 deg in those flights, 1.1-1.6
+# in four earlier thetaL-90 flights re-judged over 3 m)
 PX4_APPROACH_DEG = 3.0
 # over a moving platform two PX4 wander 0.3-0.5 m about their references: the guidance's
 # own range never got under 0.3 m in 90 s of M1 (measured); the terminal tracking law takes

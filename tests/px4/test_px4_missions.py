@@ -20,8 +20,8 @@ from tandem_cli.px4_demo import PX4_TERMINAL_RADIUS_M
 
 STATIONARY = "scenarios/px4-stationary.toml"
 MANEUVERING = "scenarios/px4-maneuvering.toml"
-# the approach over its last 3 m: -2.8 to 1.9 deg on SIH's truth in nine flights of the
-# four cases, mostly within issue 11's 2 deg (see _check_delivered)
+# the approach over its last 3 m: -3.0 to -0.9 deg on SIH's truth in seven flights of the
+# four cases (thetaL-90: -0.9, -1.9), four within issue 11's 2 deg (see _check_delivered)
 APPROACH_BOUND_DEG = 4.0
 # the link angle at touchdown: the gate's descent abort (max(5, 2.5 x 2 deg)), not issue
 # 11's 2 deg, which 2 of 6 touchdowns on PX4 SIH missed (2.4, 3.2 deg): a 2 m link's angle
@@ -36,10 +36,10 @@ def _check_delivered(f, fig: dict[str, float]) -> None:
     so). Never a touchdown outside the targets, a hold for any other reason, or a
     formation off its ground-truth bounds. One target is not always met on PX4 SIH: the
     approach angle. Judged over the last 3 m, where the line of sight has converged, the
-    GNSS-corrected estimate of U drifts from the truth by up to ~0.15 m across the track
-    (about 20 s), so the truth's approach was -2.8 to 1.9 deg off in nine flights; the
-    bound is APPROACH_BOUND_DEG, not issue 11's 2 deg. The link angle at touchdown likewise
-    (LINK_BOUND_DEG)."""
+    GNSS-corrected estimate of U is 3-9 cm off the truth across the track at its start
+    (just after the braking) and about 0 at its end, so the truth's approach was -3.0 to
+    -0.9 deg off in seven flights; the bound is APPROACH_BOUND_DEG, not issue 11's 2 deg.
+    The link angle at touchdown likewise (LINK_BOUND_DEG)."""
     s = f.outcome.summary
     assert fig["link_rms_m"] < 0.2, fig
     assert fig["link_worst_m"] < 0.4, fig
