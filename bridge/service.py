@@ -90,6 +90,7 @@ from guidance.gate import (
     GateSmoother,
     TerminalGate,
     evaluate,
+    on_deck_position,
 )
 from guidance.gnss import GnssCorrection, at_time
 from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
@@ -960,22 +961,16 @@ class Mission:
         self, pa: np.ndarray, pb: np.ndarray, pp: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """A and B for the link and geofence checks: a vehicle in contact with the deck
-        is where it touched it, carried with the deck since. On the ground its estimate
-        drifts while it stands still: on PX4 SIH two vehicles on the deck read 2.06 ->
-        2.50 m apart within 4 s (GNSS-corrected) and the link-stretch trigger held a
-        delivered payload."""
+        counts where it touched, carried with the deck (guidance.gate.on_deck_position)."""
         if self.state not in (st.TERMINAL, st.LAND):
             return pa, pb
-        out = []
-        for name, p in (("A", pa), ("B", pb)):
-            touched = self._touched_at.get(name)
-            if touched is None:
-                out.append(p)
-                continue
-            carried = touched.copy()
-            carried[:2] += np.asarray(pp, dtype=float)[:2] - self._deck_at_touch[name][:2]
-            out.append(carried)
-        return out[0], out[1]
+        a, b = (
+            on_deck_position(self._touched_at[n], self._deck_at_touch[n], pp)
+            if n in self._touched_at
+            else p
+            for n, p in (("A", pa), ("B", pb))
+        )
+        return a, b
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg

@@ -36,6 +36,8 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numpy as np
+
 ALIGN, DESCEND, CLIMB, CONTACT, GIVE_UP = "ALIGN", "DESCEND", "CLIMB", "CONTACT", "GIVE_UP"
 CHECKS = ("soft", "range", "landing_angle", "link", "los", "fresh")
 
@@ -466,6 +468,18 @@ class ContactWatch:
         self.t_contact_s, self.how = t_s, how
         self.vz_contact_mps = max(vz) if vz else math.nan
         return True
+
+
+def on_deck_position(
+    touched: np.ndarray, deck_at_touch: np.ndarray, deck_now: np.ndarray
+) -> np.ndarray:
+    """Where a vehicle in contact with the deck is (beyond the paper): where it touched,
+    carried horizontally with the deck since. Standing on the ground an estimate drifts
+    while the vehicle stands still (PX4 SIH: two vehicles on the deck read 2.06 -> 2.50 m
+    apart within 4 s), so the link and geofence checks take this instead."""
+    out = np.array(touched, dtype=float)
+    out[:2] += np.asarray(deck_now, dtype=float)[:2] - np.asarray(deck_at_touch, dtype=float)[:2]
+    return out
 
 
 @dataclass(frozen=True)

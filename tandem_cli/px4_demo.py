@@ -198,9 +198,9 @@ def real_vehicle_mission(cfg: MissionConfig) -> MissionConfig:
 
 def predicted_mission(cfg: MissionConfig) -> MissionConfig:
     """What `--predict` flies on the emulator: `real_vehicle_mission` with the formation
-    keeper and the GNSS correction on, as PX4 gets them ("auto" turns both off for the
-    emulator, whose estimates are exact)."""
-    return replace(real_vehicle_mission(cfg), keeper="on", gnss_correction="on")
+    keeper on, as PX4 gets it ("auto" turns it off for the emulator). The GNSS correction
+    stays off: the emulator's estimates are exact."""
+    return replace(real_vehicle_mission(cfg), keeper="on")
 
 
 def flights(args: argparse.Namespace) -> list[tuple[str, str]]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from guidance.gate import (
@@ -23,6 +24,7 @@ from guidance.gate import (
     Verdict,
     evaluate,
     judge_touchdown,
+    on_deck_position,
 )
 
 LIM = GateLimits(soft_speed=0.2, r_gate=0.1, r_abort=0.3, fresh_s=0.2)
@@ -259,3 +261,13 @@ def test_smoother_keeps_estimate_noise_from_abandoning_a_descent() -> None:
     assert not evaluate(out, LIM, descent=True).ok
     st = replace(base, stationary=True, landing_angle_err_deg=None)
     assert sm.apply(st, dt).landing_angle_err_deg is None  # not judged: passed through
+
+
+def test_a_vehicle_on_the_deck_is_carried_with_it_not_with_its_estimate() -> None:
+    touched = np.array([1.0, 2.0, -0.5])
+    # a stationary deck: the touched point, whatever the estimate does since
+    assert np.allclose(on_deck_position(touched, [5.0, 5.0, 0.0], [5.0, 5.0, 0.0]), touched)
+    # a deck that moved 3 m north and 1 m west since: the point moved with it, height kept
+    moved = on_deck_position(touched, [5.0, 5.0, 0.0], [8.0, 4.0, -9.0])
+    assert np.allclose(moved, [4.0, 1.0, -0.5])
+    assert moved is not touched and np.allclose(touched, [1.0, 2.0, -0.5])
