@@ -412,21 +412,25 @@ class ContactWatch:
 
     In contact when it reports itself landed, when it is within `touch_height_m` of the
     deck as the platform's altitude puts it (0: not judged), or when it has stopped:
-    descending slower than `still_mps` for `hold_s` while its altitude reference is
-    `push_m` or more below it. The last finds a deck higher than the altitudes say; the
+    moving vertically slower than `still_mps` (either way) for `hold_s` while its
+    altitude reference is `push_m` or more below it, within `stop_band_m` of the deck
+    (where the height is known). The last finds a deck higher than the altitudes say; the
     deck's height in a vehicle's frame comes through two GNSS altitudes (the platform's
     and the vehicle's EKF origin), and on PX4 SIH the origin's altitude alone was 0.41 m
     off. A deck lower than they say is met after the contact at its altitude: the
     landing goes on at the landing speed until the vehicle has stopped (the caller
     watches that with a second watch, `touch_height_m` 0).
     Its vertical speed at contact is the fastest descent over the `window_s` before it
-    stopped."""
+    stopped. The band and "either way": after a go-around a vehicle climbing back that
+    is sent down again passes through zero vertical speed metres above the deck, which
+    the emulator's rigid pair once read as contact 5.1 m up."""
 
     touch_height_m: float = 0.02
     push_m: float = 0.04  # under the flare's lead (bridge.terminal.FLARE_LEAD_M)
     still_mps: float = 0.05
     hold_s: float = 0.3
     window_s: float = 0.5
+    stop_band_m: float = 1.0  # the flare (bridge.terminal.FLARE_M): a deck 0.41 m off is in it
     t_contact_s: float | None = None
     vz_contact_mps: float = math.nan  # down positive
     how: str = ""
@@ -447,7 +451,8 @@ class ContactWatch:
         self._recent.append((t_s, vz_down_mps))
         while self._recent and self._recent[0][0] < t_s - self.window_s - self.hold_s - 2.0:
             self._recent.popleft()
-        stopped = vz_down_mps < self.still_mps and push_m >= self.push_m
+        near = not math.isfinite(height_m) or height_m < self.stop_band_m
+        stopped = abs(vz_down_mps) < self.still_mps and push_m >= self.push_m and near
         if not stopped or self._still_since is None:
             self._still_since = t_s if stopped else None
         how = (

@@ -240,6 +240,22 @@ def test_contact_from_height_or_landed_and_none_while_flying_down() -> None:
     assert not any(w3.update(k * 0.02, 0.5, 0.0, 0.0, False) for k in range(200))
 
 
+def test_no_contact_where_a_climbing_vehicle_is_sent_down_again() -> None:
+    """After a go-around: climbing at 1.4 m/s 5 m above the deck, the reference turns
+    down (attempt 2); the vehicle slows through zero vertical speed and descends. Not
+    contact (the emulator once read it as contact 5.1 m up); a vehicle that stops in the
+    flare while pushed still is."""
+    w, dt, vz, t = ContactWatch(), 0.02, -1.4, 0.0  # down positive: climbing
+    for _ in range(200):
+        vz = min(1.0, vz + 2.0 * dt)  # decelerating the climb, then descending
+        t += dt
+        assert not w.update(t, 5.1, vz, 0.5, False)
+    for _ in range(30):  # stopped 0.4 m above the deck's altitude, pushed down
+        t += dt
+        w.update(t, 0.4, 0.0, 0.05, False)
+    assert w.in_contact and "stopped 0.40 m" in w.how
+
+
 def test_smoother_keeps_estimate_noise_from_abandoning_a_descent() -> None:
     """v_rel from estimates: 0.12 m/s true plus noise that crosses the 0.2 m/s soft
     limit now and then; raw, the descent check fails; smoothed, it holds. A real rise
