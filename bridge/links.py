@@ -105,6 +105,10 @@ MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
 # quiet 2-core host (guidance/latency.py), so the leak must exceed that
 CLOCK_LEAK = 0.05
 YAW_IGNORE = 1 << 10  # SET_POSITION_TARGET_LOCAL_NED type_mask: yaw ignored
+# a parameter request or set is repeated this often within its timeout: over a link losing
+# 20 % each way a round trip fails 36 % of the time, and three tries left one of the
+# preflight's dozen parameters unanswered in 5 of 18 sweep runs (0.36^8 = 3e-4 per name)
+PARAM_ATTEMPTS = 8
 
 
 class Result(enum.Enum):
@@ -653,15 +657,20 @@ class AutopilotLink:
         )
 
     def get_param(
-        self, name: str, timeout: float = 2.0, tick: Callable[[], None] | None = None
+        self,
+        name: str,
+        timeout: float = 2.0,
+        tick: Callable[[], None] | None = None,
+        attempts: int = PARAM_ATTEMPTS,
     ) -> float | None:
-        """PARAM_REQUEST_READ by name; the value (INT32 decoded byte-wise, as PX4 sends)."""
+        """PARAM_REQUEST_READ by name, asked up to `attempts` times within `timeout`; the
+        value (INT32 decoded byte-wise, as PX4 sends)."""
         if self.sysid is None:
             return None
         self._params.pop(name, None)
-        for _ in range(3):
+        for _ in range(attempts):
             self._tx().param_request_read_send(self.sysid, 1, name.encode(), -1)
-            if self._wait(lambda: name in self._params, timeout / 3, tick):
+            if self._wait(lambda: name in self._params, timeout / attempts, tick):
                 return self._params[name]
         return None
 
@@ -672,8 +681,10 @@ class AutopilotLink:
         integer: bool,
         timeout: float = 2.0,
         tick: Callable[[], None] | None = None,
+        attempts: int = PARAM_ATTEMPTS,
     ) -> Result:
-        """PARAM_SET (INT32 byte-wise); success when the PARAM_VALUE echo carries it."""
+        """PARAM_SET (INT32 byte-wise), sent up to `attempts` times within `timeout`;
+        success when the PARAM_VALUE echo carries it."""
         if self.sysid is None:
             return Result.NO_SYSTEM
         if integer:
@@ -682,9 +693,9 @@ class AutopilotLink:
         else:
             wire, ptype = float(value), mavlink.MAV_PARAM_TYPE_REAL32
         self._params.pop(name, None)
-        for _ in range(3):
+        for _ in range(attempts):
             self._tx().param_set_send(self.sysid, 1, name.encode(), wire, ptype)
-            if self._wait(lambda: name in self._params, timeout / 3, tick):
+            if self._wait(lambda: name in self._params, timeout / attempts, tick):
                 ok = abs(self._params[name] - value) <= 1e-6 * max(1.0, abs(value))
                 return Result.SUCCESS if ok else Result.DENIED
         return Result.TIMEOUT
