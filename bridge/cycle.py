@@ -28,6 +28,7 @@ from guidance.controller import Decision, Guidance
 from guidance.engagement import relative_state, wrap
 from guidance.formation import agent_state, link_angle, link_length, link_rate
 from guidance.keeper import FormationKeeper
+from guidance.position_loop import velocity_setpoint
 from guidance.reference import FormationReference
 
 # series columns taken from the guidance's Decision as they are
@@ -286,6 +287,14 @@ class GuidanceCycle:
         if self.keeper_on:
             ra, rb = self._kept(ref, a_u, alpha, f, ra, rb, dt)
         (pa, va), (pb, vb) = self.offsets
+        if self.cfg.position_loop == "bridge":  # on the predicted states (guidance.position_loop)
+            kp, v_max = self.cfg.position_kp, self.case.limits.v_max
+            wa = velocity_setpoint(ra.pos, ra.vel, f.xa, kp, v_max) + va
+            wb = velocity_setpoint(rb.pos, rb.vel, f.xb, kp, v_max) + vb
+            return (
+                sp.velocity_track(fr, oa, wa, ra.acc, down, v_down),
+                sp.velocity_track(fr, ob, wb, rb.acc, down, v_down),
+            )
         return (
             sp.track(fr, oa, ra.pos + pa, ra.vel + va, ra.acc, down, v_down),
             sp.track(fr, ob, rb.pos + pb, rb.vel + vb, rb.acc, down, v_down),

@@ -16,6 +16,7 @@ from guidance.scenarios import Case
 
 ANGLE_TOL_DEG = 1.0  # landing-angle and link errors under 1 deg (docs/simulation.md)
 TRIGGERS = ("telemetry", "tick")
+POSITION_LOOPS = ("autopilot", "bridge")
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,12 @@ class MissionConfig:
     # track mode: the guidance closes its loop on the formation reference ("reference":
     # a trajectory generator PX4 tracks) or on the measured UAVs ("measured")
     track_feedback: str = "reference"
+    # track mode: where each vehicle's horizontal position loop closes: "autopilot" (sent
+    # position + velocity + acceleration) or "bridge" (sent velocity + acceleration, the
+    # loop closed on the predicted states at `position_kp`: guidance.position_loop; for a
+    # radio link whose delay varies)
+    position_loop: str = "autopilot"
+    position_kp: float = 0.95
     set_failsafe_hold: bool = False
     check_params: bool = True
     # telemetry streams asked for: "all" (the vehicles' defaults, plus what the mission
@@ -94,6 +101,10 @@ class MissionConfig:
     # state predicted to the moment the setpoint acts; beyond max_horizon_s: stale, hold
     latency_compensation: bool = True
     timesync_period_s: float = 0.5  # a 16-answer window: 8 s of the clocks' drift
+    # the TIMESYNC answers the clock relation is fitted over (guidance.latency.ClockSync):
+    # over a link with jitter each answer's offset is off by half the difference of its two
+    # delays, so more answers (a shorter period, a longer window) give a finer clock
+    timesync_window: int = 16
     max_horizon_s: float = 0.4
 
     def __post_init__(self) -> None:
@@ -104,6 +115,17 @@ class MissionConfig:
         if self.track_feedback not in ("reference", "measured"):
             raise ValueError(
                 f"track_feedback: must be 'reference' or 'measured' (got {self.track_feedback!r})"
+            )
+        if self.position_loop not in POSITION_LOOPS:
+            raise ValueError(
+                f"position_loop: must be one of {POSITION_LOOPS} (got {self.position_loop!r})"
+            )
+        kp = self.position_kp
+        if not (math.isfinite(kp) and 0.0 < kp <= 5.0):
+            raise ValueError(f"position_kp: must be in (0, 5] 1/s (got {kp!r})")
+        if not (isinstance(self.timesync_window, int) and 1 <= self.timesync_window <= 10_000):
+            raise ValueError(
+                f"timesync_window: must be an integer in [1, 10000] (got {self.timesync_window!r})"
             )
         spr = self.setpoint_rate_hz
         if spr is not None and not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):

@@ -93,7 +93,13 @@ from guidance.gate import (
     on_deck_position,
 )
 from guidance.gnss import GnssCorrection, at_time
-from guidance.latency import AccelEstimator, horizon_problem, predict, predict_platform
+from guidance.latency import (
+    AccelEstimator,
+    ClockSync,
+    horizon_problem,
+    predict,
+    predict_platform,
+)
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
@@ -167,6 +173,8 @@ class Mission:
         self.cfg, self.case = cfg, cfg.case
         self.a, self.b = link_a, link_b
         self.links = (link_a, link_b)
+        for link in self.links:  # the clock relation as configured (guidance.latency)
+            link.sync = ClockSync(cfg.timesync_window)
         self.feed, self.out, self.rec, self.clock_pub = feed, out, recorder, clock_pub
         self._print = log
         self.machine = st.StateMachine(self._event)
@@ -690,7 +698,7 @@ class Mission:
 
         The project's emulator states it (SIM_KDV, per unit mass); PX4's SIH simulator
         has SIH_KDV (N s/m) and SIH_MASS (kg); a real vehicle has neither: 0, said so."""
-        kdv = link.get_param("SIM_KDV", timeout=0.5, tick=self._stream)
+        kdv = link.get_param("SIM_KDV", timeout=1.0, tick=self._stream)
         if kdv is not None:
             if self.cfg.gnss_correction == "auto":
                 self._gnss_on = False  # the emulator: its estimate is its state
@@ -734,7 +742,7 @@ class Mission:
         caps: list[VehicleCapability] = []
         for link in self.links:
             vals = {
-                n: link.get_param(n, tick=self._stream)
+                n: link.get_param(n, timeout=4.0, tick=self._stream)
                 for n in (
                     "MPC_XY_VEL_MAX",
                     "MPC_ACC_HOR_MAX",
@@ -755,7 +763,9 @@ class Mission:
             assert v_max is not None and a_hor is not None and tilt is not None
             _raise(safety.vehicle_limits(link.name, lim.v_max, lim.a_max, v_max, a_hor, tilt))
             if self.cfg.set_failsafe_hold:
-                res = link.set_param("COM_OBL_RC_ACT", 5, integer=True, tick=self._stream)
+                res = link.set_param(
+                    "COM_OBL_RC_ACT", 5, integer=True, timeout=4.0, tick=self._stream
+                )
                 if res is not Result.SUCCESS:
                     raise SafetyStop(
                         f"preflight: {link.name}: COM_OBL_RC_ACT = 5 not set ({res.value})"

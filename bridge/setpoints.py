@@ -8,6 +8,10 @@ Modes (docs/px4-mavlink.md: PX4 realises acceleration setpoints open loop):
 - `track`: position + velocity + acceleration feed-forward of the formation reference
   (type_mask 3072: only yaw and yaw rate ignored); PX4's own position controller closes
   the loop, so drag and thrust bias are rejected and the formation holds.
+- `track` with the position loop in the bridge (`velocity_track`, guidance.position_loop):
+  horizontal velocity + acceleration feed-forward, z position (type_mask 3075: x, y
+  positions, yaw and yaw rate ignored); over a radio link whose delay varies a velocity
+  that acts late is only a x delay wrong, a position v x delay.
 - hold: zero velocity (type_mask 3527), the first thing sent on any safety trigger.
 - position: position only (type_mask 3576), for take-off and hover.
 
@@ -26,6 +30,7 @@ MODES = ("accel", "track")
 
 MASK_ACCEL_ALT = 0b1101_0011_1011  # 3387
 MASK_PVA = 0b1100_0000_0000  # 3072
+MASK_VA_ALT = 0b1100_0000_0011  # 3075
 MASK_VELOCITY = 0b1101_1100_0111  # 3527
 MASK_POSITION = 0b1101_1111_1000  # 3576
 MASK_POSITION_VEL = 0b1101_1100_0000  # 3520
@@ -55,6 +60,25 @@ def track(
     return Setpoint(
         MASK_PVA,
         pos=p,
+        vel=np.array([vel_xy[0], vel_xy[1], v_down]),
+        acc=np.array([acc_xy[0], acc_xy[1], 0.0]),
+    )
+
+
+def velocity_track(
+    frame: CommonFrame,
+    origin: Geodetic,
+    vel_xy: np.ndarray,
+    acc_xy: np.ndarray,
+    down: float,
+    v_down: float = 0.0,
+) -> Setpoint:
+    """Horizontal velocity + acceleration feed-forward (paper frame), altitude held at
+    common-frame `down` with `v_down` feed-forward (PX4 takes the mix axis by axis)."""
+    z = frame.to_local(origin, np.array([0.0, 0.0, down]))[2]
+    return Setpoint(
+        MASK_VA_ALT,
+        pos=np.array([0.0, 0.0, z]),
         vel=np.array([vel_xy[0], vel_xy[1], v_down]),
         acc=np.array([acc_xy[0], acc_xy[1], 0.0]),
     )

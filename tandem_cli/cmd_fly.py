@@ -33,6 +33,7 @@ from typing import Any
 import zenoh
 
 from bridge.links import AutopilotLink, SharedLink
+from bridge.mission_config import POSITION_LOOPS
 from bridge.outputs import OutputExistsError, run_dir
 from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, check_endpoints, open_session
 from bridge.recorder import Recorder
@@ -54,6 +55,34 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         choices=("accel", "track"),
         default="track",
         help="setpoints: accel (paper interface) or track (PX4 position control)",
+    )
+    p.add_argument(
+        "--position-loop",
+        choices=POSITION_LOOPS,
+        default="autopilot",
+        help="track mode: where each vehicle's horizontal position loop closes: autopilot "
+        "(sent position + velocity + acceleration) or bridge (sent velocity + acceleration, "
+        "the loop closed on the latency-predicted states: for a radio link whose delay "
+        "varies; guidance/position_loop.py)",
+    )
+    p.add_argument(
+        "--position-kp",
+        type=float,
+        default=0.95,
+        help="--position-loop bridge: its gain [1/s] (PX4's MPC_XY_P default)",
+    )
+    p.add_argument(
+        "--timesync-period",
+        type=float,
+        default=0.5,
+        help="a TIMESYNC request to each vehicle this often [s] (latency compensation)",
+    )
+    p.add_argument(
+        "--timesync-window",
+        type=int,
+        default=16,
+        help="answers the clock relation is fitted over (more: a finer clock over a "
+        "jittery link; the sweep flies 0.1 s and 160)",
     )
     p.add_argument("--rate", type=float, default=100.0, help="guidance loop rate [Hz]")
     p.add_argument(
@@ -338,6 +367,10 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
     kw: dict[str, Any] = {
         "case": case,
         "setpoint_mode": args.setpoint_mode,
+        "position_loop": getattr(args, "position_loop", "autopilot"),
+        "position_kp": getattr(args, "position_kp", 0.95),
+        "timesync_period_s": getattr(args, "timesync_period", 0.5),
+        "timesync_window": getattr(args, "timesync_window", 16),
         "rate_hz": args.rate,
         "setpoint_rate_hz": RADIO_RATE_HZ if radio else getattr(args, "setpoint_rate", None),
         "streams": _streams(args, radio, over.get("lockstep", getattr(args, "lockstep", False))),

@@ -63,6 +63,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seeds per cell: --seed, --seed+1, ... (default 1; the multi-seed "
                    "table with delivery rates and Wilson intervals is cells.md)")  # fmt: skip
     w.add_argument("--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP)
+    w.add_argument("--flight", choices=("radio", "paper"), default="radio",
+                   help="how the missions are flown: radio (smooth law, position loop in "
+                   "the bridge, terminal tracking from 0.5 m over a moving platform: the "
+                   "configuration for a radio link; default) or paper (the scenarios' law, "
+                   "PX4's position loop, the scenarios' landing radius: the sweep before "
+                   "issue 12's second part; docs/reliability.md)")  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -310,7 +316,7 @@ def _line(tag: str, obj: Any) -> None:
 def run_sweep_cli(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from tandem_cli.sweep import grid, run_sweep, write_reports
+    from tandem_cli.sweep import FLIGHTS, grid, run_sweep, write_reports
 
     if args.listen or args.upstream:
         print("tandem netem: --sweep: runs its own relays; drop --listen/--upstream",
@@ -339,13 +345,15 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
           f"{describe(args.jobs, args.scheduler)}", flush=True)  # fmt: skip
     try:
         rows = run_sweep(cells, out, seed=args.seed, jobs=args.jobs, progress=show,
-                         scheduler=args.scheduler, seeds=seeds)  # fmt: skip
+                         scheduler=args.scheduler, seeds=seeds,
+                         flight=FLIGHTS[args.flight])  # fmt: skip
     except ClusterError as exc:
         print(f"tandem netem: --{exc}", file=sys.stderr)
         return 2
     wall = time.monotonic() - t0
     meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
-            "seeds": list(seeds), "jobs": args.jobs, "scheduler": args.scheduler}  # fmt: skip
+            "seeds": list(seeds), "jobs": args.jobs, "scheduler": args.scheduler,
+            "flight": args.flight}  # fmt: skip
     paths = write_reports(rows, out, meta)
     print(paths["md"].read_text())
     print(paths["cells"].read_text())

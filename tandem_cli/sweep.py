@@ -16,6 +16,13 @@ simulated platform on the mission clock, the bridge's `Mission` flying the whole
                not confirmed, or a vehicle that is neither in Hold nor landed nor braking
                on a zero-velocity setpoint
 
+How the missions are flown (`Flight`): by default `RADIO`, the configuration for a radio
+link whose delay varies (the smooth law, the position loop closed in the bridge on the
+latency-predicted states, terminal tracking from 0.5 m over a moving platform; why, with
+the measurements, in docs/reliability.md); `PAPER` is the scenarios' own law, PX4's
+position loop and the scenarios' landing radius, as the sweep flew before
+(`tandem netem --sweep --flight paper`).
+
 Seeds: every (cell, mission) is flown with several seeds (`run_sweep(seeds=...)`; the
 relays' RNG is seeded seed * 1000 + i); `aggregate` reports per cell the delivery rate
 with its Wilson 95 % interval, the worst touchdown speed, go-arounds and hard landings.
@@ -127,7 +134,44 @@ def vehicle_end(emu: Any, i: int) -> tuple[bool, str]:
     return False, f"mode {tr.mode}, armed {tr.armed}, on ground {tr.on_ground}"
 
 
-def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Flight:
+    """How each mission of the sweep is flown: the law (None: the scenario's), where the
+    position loop closes (MissionConfig.position_loop) and, over a moving platform, the
+    range at which the terminal tracking takes over (None: the scenario's landing radius)."""
+
+    law: str | None = None
+    position_loop: str = "autopilot"
+    position_kp: float = 0.95
+    keeper: str = "auto"
+    timesync_period_s: float = 0.5
+    timesync_window: int = 16
+    r_terminal_moving_m: float | None = None
+
+
+# what the sweep flies unless told otherwise: the configuration for a radio link whose delay
+# varies (docs/reliability.md): the smooth law (the paper law's bang-bang commands, acted on
+# 0-200 ms late, swing the pair by up to 0.8 m/s across the approach), the position loop in
+# the bridge (a position setpoint acting late is v x delay off: 1 m at 20 m/s and 50 ms),
+# TIMESYNC ten times a second fitted over 16 s (each vehicle's clock offset is off by half
+# the difference of an exchange's two delays: with 16 answers 1-7 ms, which two vehicles
+# at 20 m/s read as 2-14 cm of relative position), and terminal tracking from 0.5 m over a
+# moving platform (the smooth law's closing speed inside its range layer is beta1 a r: it
+# stalls at 0.1-0.4 m on predicted states)
+RADIO = Flight(
+    law="smooth",
+    position_loop="bridge",
+    timesync_period_s=0.1,
+    timesync_window=160,
+    r_terminal_moving_m=0.5,
+)
+PAPER = Flight()  # the scenario's law, PX4's position loop, the scenario's landing radius
+FLIGHTS = {"radio": RADIO, "paper": PAPER}
+
+
+def run_one(
+    scenario: str, case_name: str, cell: Cell, seed: int, out: Path, flight: Flight = RADIO
+) -> dict[str, Any]:
     """One mission through two relays on the sim clock; the result row."""
     from bridge.platform import PlatformFeed, SimClock, open_session
     from bridge.service import Mission, MissionConfig
@@ -137,6 +181,8 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     from sim_autopilot.scenario import config_from_case
 
     case = load_scenario(scenario).case(case_name)
+    if flight.law is not None:
+        case = case.with_law(flight.law)
     out.mkdir(parents=True, exist_ok=True)
     holder: dict[str, Any] = {}
 
@@ -184,7 +230,15 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     _pub = PlatformPublisher(pub_s, Profile.from_case(case), "tandem/platform/state", 50.0,
                              "tandem/clock")  # fmt: skip
     feed = PlatformFeed(bridge_s)
-    cfg = MissionConfig(case=case, lockstep=True, end="land", altitude_m=5.0, envelope_margin=1.0)
+    cfg = MissionConfig(
+        case=case, lockstep=True, end="land", altitude_m=5.0, envelope_margin=1.0,
+        position_loop=flight.position_loop,
+        position_kp=flight.position_kp,
+        keeper=flight.keeper,
+        timesync_period_s=flight.timesync_period_s,
+        timesync_window=flight.timesync_window,
+        r_terminal_m=flight.r_terminal_moving_m if case.kind == "maneuvering" else None,
+    )  # fmt: skip
     t0 = time.monotonic()
     try:
         for r in relays:
@@ -220,6 +274,7 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
         **asdict(cell),
         "case": case_name,
         "seed": seed,
+        "flight": asdict(flight),
         "result": result,
         "reason": oc.reason,
         "final_state": oc.state,
@@ -246,10 +301,10 @@ def run_one(scenario: str, case_name: str, cell: Cell, seed: int, out: Path) -> 
     }
 
 
-def _job(args: tuple[str, str, Cell, int, str]) -> dict[str, Any]:
-    scenario, case_name, cell, seed, out = args
+def _job(args: tuple[str, str, Cell, int, str, Flight]) -> dict[str, Any]:
+    scenario, case_name, cell, seed, out, flight = args
     try:
-        return run_one(scenario, case_name, cell, seed, Path(out))
+        return run_one(scenario, case_name, cell, seed, Path(out), flight)
     except Exception as exc:  # one broken cell must not lose the others
         return {**asdict(cell), "case": case_name, "seed": seed, "result": "failed",
                 "reason": f"sweep: {type(exc).__name__}: {exc}"}  # fmt: skip
@@ -264,6 +319,7 @@ def run_sweep(
     progress: Callable[[dict[str, Any]], None] | None = None,
     scheduler: str | None = None,
     seeds: Iterable[int] | None = None,
+    flight: Flight | None = None,
 ) -> list[dict[str, Any]]:
     """Every mission in every cell with every seed (`seeds`, default just `seed`), `jobs`
     at once (`studies.cluster.Engine`: local processes, a Dask LocalCluster, or the Dask
@@ -271,12 +327,13 @@ def run_sweep(
     mission runs, and writes its run directory, on its worker.
     """
     seed_list = [seed] if seeds is None else list(seeds)
+    flight = RADIO if flight is None else flight
     work = []
     for k, cell in enumerate(cells):
         for scenario, case_name in missions:
             for sd in seed_list:
                 d = out / "runs" / f"{k:02d}_{case_name}_s{sd}"
-                work.append((scenario, case_name, cell, sd, str(d)))
+                work.append((scenario, case_name, cell, sd, str(d), flight))
     if not work:
         return []
     workers = min(jobs, len(work))

@@ -123,6 +123,35 @@ def test_track_mode_setpoints_are_one_rigid_motion_about_the_reference() -> None
     assert cycle.drain() == [] and "reanchors" not in cycle.info
 
 
+def test_the_bridge_position_loop_sends_velocity_closed_on_the_measured_uavs() -> None:
+    """position_loop "bridge": the same reference as track mode, sent as velocity +
+    acceleration with the altitude as position (x, y positions ignored); the velocity is
+    the reference's plus kp times the measured UAV's position error
+    (guidance.position_loop)."""
+    case = case_of(MANEUVERING, "M1")
+    kp = 0.8
+    track = bound(MissionConfig(case))
+    loop = bound(MissionConfig(case, position_loop="bridge", position_kp=kp))
+    m = start(case)
+    off = (np.array([0.3, -0.2, 0.0]), np.array([-0.1, 0.4, 0.0]))  # each UAV off its place
+    m = replace(m, pa=m.pa + off[0], pb=m.pb + off[1])
+    f = Formation.measured(m, case.link.sigma)
+    outs = []
+    for cycle in (track, loop):
+        g = cycle.guided(f)
+        outs.append(cycle.step(0.0, m, f, g, engagement(g, case.theta_d), DOWN, 0.01).setpoints)
+    for t, v, p in zip(outs[0], outs[1], (m.pa, m.pb), strict=True):
+        assert v.type_mask == sp.MASK_VA_ALT and t.type_mask == sp.MASK_PVA
+        assert v.type_mask & 0b111 == 0b011  # x, y position ignored; z held
+        assert v.pos[2] == t.pos[2] == DOWN and v.vel[2] == t.vel[2]
+        np.testing.assert_allclose(v.acc, t.acc)
+        np.testing.assert_allclose(v.vel[:2], t.vel[:2] + kp * (t.pos[:2] - p[:2]), atol=1e-12)
+    with pytest.raises(ValueError, match="position_loop"):
+        MissionConfig(case, position_loop="uav")
+    with pytest.raises(ValueError, match="position_kp"):
+        MissionConfig(case, position_kp=0.0)
+
+
 def test_reference_is_anchored_again_only_when_the_uavs_are_off_it() -> None:
     case = case_of(STATIONARY, "thetaL-90")
     cycle = bound(MissionConfig(case, reanchor_m=3.0))

@@ -87,6 +87,33 @@ def test_clock_sync_follows_a_vehicle_clock_that_runs_slow() -> None:
     assert abs(med - vehicle_offset(t_now)) > 0.05
 
 
+def _jittered_error(window: int, period_s: float, seed: int, drift: float = 0.0) -> float:
+    """|estimate - truth| at the end of 16 s of exchanges every `period_s` over a link
+    delaying each way by a uniform 0-100 ms (the sweep's worst jitter)."""
+    cs, rng = ClockSync(window), np.random.default_rng(seed)
+    n = round(16.0 / period_s)
+    for k in range(n):
+        t1 = 50.0 + period_s * k
+        up, down = rng.uniform(0.0, 0.1, 2)
+        cs.add(*_exchange(t1, 2.0 + drift * (t1 + up), up, down))
+    t_end = 50.0 + period_s * n
+    est = cs.estimate(round(t_end * NS))
+    assert est is not None
+    return abs(est.offset_s - (2.0 + drift * t_end))
+
+
+def test_more_timesync_answers_give_a_finer_clock_under_jitter() -> None:
+    """Each answer's offset is off by (up - down) / 2, up to 50 ms here; two vehicles each
+    off by 5-10 ms read at 20 m/s as 0.1-0.3 m of relative position (several degrees of a
+    2 m link). 160 answers at 10 Hz against the default 16 at 2 Hz, same link, same seeds:
+    the mean error a third (9 -> 3 ms), with or without a clock running slow (PX4 SIH's 0.976)."""
+    for drift in (0.0, -0.024):
+        few = [_jittered_error(16, 0.5, s, drift) for s in range(12)]
+        many = [_jittered_error(160, 0.1, s, drift) for s in range(12)]
+        assert float(np.mean(many)) < 0.5 * float(np.mean(few)), (few, many)
+        assert max(many) < 0.008 < max(few)
+
+
 def test_clock_sync_without_span_has_no_drift_and_starts_over_when_our_clock_restarts() -> None:
     cs = ClockSync()
     for k in range(3):  # 0.3 s apart: too short for a slope
