@@ -29,7 +29,7 @@ from guidance.engagement import relative_state, wrap
 from guidance.formation import agent_state, link_angle, link_length, link_rate
 from guidance.keeper import FormationKeeper
 from guidance.position_loop import velocity_setpoint
-from guidance.reference import FormationReference
+from guidance.reference import FormationReference, TerminalIntegral
 
 # series columns taken from the guidance's Decision as they are
 DECISION_COLUMNS = (
@@ -191,6 +191,8 @@ class GuidanceCycle:
         self.notes: list[tuple[str, str]] = []
         # formation keeping (guidance.keeper): on/off settled by the mission's preflight
         self.keeper = FormationKeeper()
+        # the terminal tracking law's integral over a moving platform (cfg.terminal_ki)
+        self.terminal_integral = TerminalIntegral(ki=cfg.terminal_ki)
         self.keeper_on = cfg.keeper == "on"  # "auto": the mission's preflight decides
         self.keeper_info: dict[str, float] = {}
         self.keeper_rows: list[tuple[float, ...]] = []  # per track cycle (keeper.npy)

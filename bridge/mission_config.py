@@ -61,6 +61,9 @@ class MissionConfig:
     # radio link whose delay varies)
     position_loop: str = "autopilot"
     position_kp: float = 0.95
+    # over a moving platform: integral gain of the terminal tracking law [1/s^2]
+    # (guidance.reference.TerminalIntegral; 0: the PD law alone)
+    terminal_ki: float = 0.0
     set_failsafe_hold: bool = False
     check_params: bool = True
     # telemetry streams asked for: "all" (the vehicles' defaults, plus what the mission
@@ -127,6 +130,9 @@ class MissionConfig:
             raise ValueError(
                 f"timesync_window: must be an integer in [1, 10000] (got {self.timesync_window!r})"
             )
+        tk = self.terminal_ki
+        if not (math.isfinite(tk) and 0.0 <= tk < 2.0):
+            raise ValueError(f"terminal_ki: must be in [0, 2) 1/s^2 (got {tk!r})")
         spr = self.setpoint_rate_hz
         if spr is not None and not (math.isfinite(spr) and 2.0 < spr <= self.rate_hz):
             raise ValueError(

@@ -269,7 +269,11 @@ def gated_step(
     else:  # waiting at, or climbing back to, the mission height
         down_ref = max(target_down, down_ref - cfg.climb_mps * dt)
         v_down = -cfg.climb_mps if down_ref > target_down else 0.0
-    tc = terminal_command(cycle.guidance.plan, f.p_u, f.v_u, g.xi, g.omega, g.xp, g.xvp, g.axp)
+    plan, ti = cycle.guidance.plan, cycle.terminal_integral
+    bias = ti.b.copy() if ti.ki > 0.0 and not gs.stationary else None
+    tc = terminal_command(plan, f.p_u, f.v_u, g.xi, g.omega, g.xp, g.xvp, g.axp, bias=bias)
+    if bias is not None:  # frozen while the command is limited (anti-windup)
+        ti.update(f.xp - f.p_u, dt, float(np.hypot(*tc.a_u)) >= plan.envelope.a_u_max - 1e-9)
     setpoints = cycle.command(f, tc.a_u, tc.alpha, tc.a_a, tc.a_b, down_ref, v_down, dt)
     theta = math.atan2(f.xp[1] - f.p_u[1], f.xp[0] - f.p_u[0])
     frame = drawn(

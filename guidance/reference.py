@@ -16,7 +16,8 @@ same limits and allocation. All inputs in the paper frame, SI units, radians.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -90,6 +91,37 @@ class FormationReference:
         return float(max(np.hypot(*(ra - p_a)), np.hypot(*(rb - p_b))))
 
 
+@dataclass
+class TerminalIntegral:
+    """Integral action for `terminal_command` (beyond the paper): b_dot = ki (p_P - p_U),
+    |b| <= `bound`, frozen while the command is limited. The PD law alone leaves a steady
+    offset under a steady unmodelled acceleration: through a radio link delaying each
+    way by 0-100 ms, U sat 0.14 m across the track of a 20 m/s platform (std 0.01 m) for
+    45 s and the gate's 0.1 m was never met. With kp 1, kd 2 the loop stays stable for
+    ki < 2 (s^3 + kd s^2 + kp s + ki, Routh); the default settles the offset in ~10 s."""
+
+    ki: float = 0.3  # 1/s^2
+    bound: float = 2.0  # m/s^2
+    b: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.ki) and 0.0 <= self.ki < 2.0):
+            raise ValueError(f"ki: must be in [0, 2) 1/s^2 (got {self.ki!r})")
+        if not (math.isfinite(self.bound) and self.bound >= 0.0):
+            raise ValueError(f"bound: must be finite and >= 0 (got {self.bound!r})")
+
+    def update(self, e: np.ndarray, dt: float, limited: bool) -> np.ndarray:
+        """One step on the position error e = p_P - p_U; the bias to add from now."""
+        if not limited and bool(np.all(np.isfinite(e))):
+            b = self.b + self.ki * np.asarray(e, float) * dt
+            n = float(np.hypot(*b))
+            self.b = b if n <= self.bound else b * (self.bound / n)
+        return self.b.copy()
+
+    def reset(self) -> None:
+        self.b = np.zeros(2)
+
+
 class TerminalCommand(NamedTuple):
     a_u: np.ndarray  # applied (limited)
     alpha: float
@@ -110,12 +142,16 @@ def terminal_command(
     a_p: np.ndarray,
     kp: float = 1.0,
     kd: float = 2.0,
+    bias: np.ndarray | None = None,
 ) -> TerminalCommand:
-    """Keep U on the platform: a_U = a_P + kp (p_P - p_U) + kd (v_P - v_U), limited."""
+    """Keep U on the platform: a_U = a_P + kp (p_P - p_U) + kd (v_P - v_U) (+ `bias`, the
+    integral term of `TerminalIntegral`), limited."""
     if not (kp > 0.0 and kd > 0.0):
         raise ValueError(f"kp, kd: must be > 0 (got {kp}, {kd})")
     env = plan.envelope
     a = np.asarray(a_p, float) + kp * (np.asarray(p_p, float) - p_u) + kd * (v_p - v_u)
+    if bias is not None:
+        a = a + np.asarray(bias, float)
     n = float(np.hypot(*a))
     if n > env.a_u_max:
         a = a * (env.a_u_max / n)

@@ -72,6 +72,14 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="--position-loop bridge: its gain [1/s] (PX4's MPC_XY_P default)",
     )
     p.add_argument(
+        "--terminal-ki",
+        type=float,
+        default=0.0,
+        help="over a moving platform: integral gain of the terminal tracking law [1/s^2] "
+        "(0: PD alone; 0.3 removes the steady offset a jittery link leaves: "
+        "docs/reliability.md)",
+    )
+    p.add_argument(
         "--timesync-period",
         type=float,
         default=0.5,
@@ -369,6 +377,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "setpoint_mode": args.setpoint_mode,
         "position_loop": getattr(args, "position_loop", "autopilot"),
         "position_kp": getattr(args, "position_kp", 0.95),
+        "terminal_ki": getattr(args, "terminal_ki", 0.0),
         "timesync_period_s": getattr(args, "timesync_period", 0.5),
         "timesync_window": getattr(args, "timesync_window", 16),
         "rate_hz": args.rate,

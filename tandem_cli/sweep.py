@@ -18,7 +18,8 @@ simulated platform on the mission clock, the bridge's `Mission` flying the whole
 
 How the missions are flown (`Flight`): by default `RADIO`, the configuration for a radio
 link whose delay varies (the smooth law, the position loop closed in the bridge on the
-latency-predicted states, terminal tracking from 0.5 m over a moving platform; why, with
+latency-predicted states, TIMESYNC 10 times a second over 16 s, terminal tracking from
+0.5 m over a moving platform with integral action; why, with
 the measurements, in docs/reliability.md); `PAPER` is the scenarios' own law, PX4's
 position loop and the scenarios' landing radius, as the sweep flew before
 (`tandem netem --sweep --flight paper`).
@@ -146,6 +147,7 @@ class Flight:
     keeper: str = "auto"
     timesync_period_s: float = 0.5
     timesync_window: int = 16
+    terminal_ki: float = 0.0
     r_terminal_moving_m: float | None = None
 
 
@@ -157,12 +159,14 @@ class Flight:
 # the difference of an exchange's two delays: with 16 answers 1-7 ms, which two vehicles
 # at 20 m/s read as 2-14 cm of relative position), and terminal tracking from 0.5 m over a
 # moving platform (the smooth law's closing speed inside its range layer is beta1 a r: it
-# stalls at 0.1-0.4 m on predicted states)
+# stalls at 0.1-0.4 m on predicted states) with integral action (at 100 ms each way U sat
+# 0.14 m across the track for 45 s under the PD law alone)
 RADIO = Flight(
     law="smooth",
     position_loop="bridge",
     timesync_period_s=0.1,
     timesync_window=160,
+    terminal_ki=0.3,
     r_terminal_moving_m=0.5,
 )
 PAPER = Flight()  # the scenario's law, PX4's position loop, the scenario's landing radius
@@ -237,6 +241,7 @@ def run_one(
         keeper=flight.keeper,
         timesync_period_s=flight.timesync_period_s,
         timesync_window=flight.timesync_window,
+        terminal_ki=flight.terminal_ki,
         r_terminal_m=flight.r_terminal_moving_m if case.kind == "maneuvering" else None,
     )  # fmt: skip
     t0 = time.monotonic()

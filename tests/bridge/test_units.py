@@ -21,7 +21,7 @@ from bridge.platform import (
     open_session,
 )
 from guidance.controller import Plan
-from guidance.reference import FormationReference, terminal_command
+from guidance.reference import FormationReference, TerminalIntegral, terminal_command
 from guidance.sim import simulate
 from mavwire.platform_record import PLATFORM_SIZE
 from sim_autopilot.platform_sim import PlatformModel, PlatformPublisher, Profile
@@ -173,3 +173,38 @@ def test_terminal_command_tracks_and_limits():
         terminal_command(
             plan, np.zeros(2), np.zeros(2), 0.0, 0.0, np.ones(2), np.zeros(2), np.zeros(2), kp=0.0
         )
+
+
+def _track_with_disturbance(plan, ti, d: np.ndarray, t_s: float = 40.0) -> np.ndarray:
+    """U as a double integrator under the terminal law over a platform at 20 m/s, with a
+    steady acceleration `d` the law does not know of; the final p_P - p_U."""
+    dt = plan.dt
+    p_u, v_u = np.zeros(2), np.array([20.0, 0.0])
+    p_p, v_p = np.array([0.3, 0.2]), np.array([20.0, 0.0])
+    for _ in range(round(t_s / dt)):
+        bias = ti.b.copy() if ti is not None else None
+        tc = terminal_command(plan, p_u, v_u, 0.0, 0.0, p_p, v_p, np.zeros(2), bias=bias)
+        if ti is not None:
+            ti.update(p_p - p_u, dt, float(np.hypot(*tc.a_u)) >= plan.envelope.a_u_max - 1e-9)
+        v_u = v_u + (tc.a_u + d) * dt
+        p_u = p_u + v_u * dt
+        p_p = p_p + v_p * dt
+    return p_p - p_u
+
+
+def test_terminal_integral_removes_the_steady_offset_the_pd_law_leaves():
+    """A steady unmodelled acceleration d: the PD law settles at p_P - p_U = -d / kp;
+    with the integral (TerminalIntegral) the offset goes to zero, the bias to -d."""
+    plan = Plan.from_case(case_of(MANEUVERING, "M1"))
+    d = np.array([0.05, -0.14])
+    e_pd = _track_with_disturbance(plan, None, d)
+    np.testing.assert_allclose(e_pd, -d / 1.0, atol=1e-3)
+    ti = TerminalIntegral(ki=0.3)
+    e_i = _track_with_disturbance(plan, ti, d)
+    assert float(np.hypot(*e_i)) < 0.01 * float(np.hypot(*e_pd))
+    np.testing.assert_allclose(ti.b, -d, atol=2e-3)
+    bounded = TerminalIntegral(ki=0.3, bound=0.05)  # the bias never beyond its bound
+    _track_with_disturbance(plan, bounded, d, 10.0)
+    assert float(np.hypot(*bounded.b)) <= 0.05 + 1e-12
+    with pytest.raises(ValueError, match="ki"):
+        TerminalIntegral(ki=2.5)
