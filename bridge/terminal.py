@@ -19,6 +19,8 @@ it, and touchdown (beyond the paper, whose laws end at delivery).
   mission height, tracking the platform) and retry; after the last attempt or the time
   budget a hold away from the deck. The touchdown is judged on what the vehicles
   measured at contact (`contact`): above the soft limit it is a hard landing, a failure.
+  Over a moving platform the tracking law may integrate its position error
+  (`cfg.terminal_ki`, guidance.reference.TerminalIntegral).
 """
 
 from __future__ import annotations

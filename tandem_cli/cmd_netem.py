@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import replace
@@ -63,6 +64,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seeds per cell: --seed, --seed+1, ... (default 1; the multi-seed "
                    "table with delivery rates and Wilson intervals is cells.md)")  # fmt: skip
     w.add_argument("--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP)
+    w.add_argument(
+        "--losses",
+        type=_floats,
+        metavar="P,P,...",
+        help="only these loss probabilities (default 0,0.05,0.1,0.2,0.3)",
+    )
+    w.add_argument(
+        "--jitters",
+        type=_floats,
+        metavar="MS,MS,...",
+        help="only these jitters [ms] (default 0,20,50,100)",
+    )
+    w.add_argument(
+        "--dup-reorder",
+        choices=("off", "on", "both"),
+        default="both",
+        help="cells without, with, or both ways (default) of duplication+reordering",
+    )
     w.add_argument("--flight", choices=("radio", "paper"), default="radio",
                    help="how the missions are flown: radio (smooth law, position loop in "
                    "the bridge, terminal tracking from 0.5 m over a moving platform: the "
@@ -70,6 +89,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "PX4's position loop, the scenarios' landing radius: the sweep before "
                    "issue 12's second part; docs/reliability.md)")  # fmt: skip
     p.set_defaults(func=run)
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    """'0,0.1,0.2' -> (0.0, 0.1, 0.2); argparse turns a ValueError into a usage error."""
+    try:
+        out = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a comma-separated list of numbers (got {text!r})"
+        ) from None
+    if not out or not all(math.isfinite(x) and x >= 0.0 for x in out):
+        raise argparse.ArgumentTypeError(f"finite numbers >= 0, at least one (got {text!r})")
+    return out
 
 
 def add_relay_arguments(p: argparse.ArgumentParser) -> None:
@@ -332,7 +364,23 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
         print(f"tandem netem: --seeds: must be >= 1, got {args.seeds}", file=sys.stderr)
         return 2
     out = Path(args.sweep_out)
-    cells = grid(fast=args.sweep_fast)
+    dups = {"off": (False,), "on": (True,), "both": (False, True)}[args.dup_reorder]
+    axes = {"dup_reorder": dups}
+    if args.losses is not None:
+        if any(x > 1.0 for x in args.losses):
+            print(f"tandem netem: --losses: probabilities must be <= 1 (got {args.losses})",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        axes["losses"] = args.losses
+    if args.jitters is not None:
+        axes["jitters_ms"] = args.jitters
+    cells = grid(fast=args.sweep_fast, **axes)
+    try:
+        for c in cells:
+            c.impairments()
+    except ValueError as exc:
+        print(f"tandem netem: --jitters: {exc}", file=sys.stderr)
+        return 2
     t0 = time.monotonic()
 
     def show(row: dict[str, Any]) -> None:
@@ -353,7 +401,7 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
     wall = time.monotonic() - t0
     meta = {"cells": len(cells), "runs": len(rows), "wall_s": round(wall, 1), "seed": args.seed,
             "seeds": list(seeds), "jobs": args.jobs, "scheduler": args.scheduler,
-            "flight": args.flight}  # fmt: skip
+            "flight": args.flight, "cell_labels": [c.label for c in cells]}  # fmt: skip
     paths = write_reports(rows, out, meta)
     print(paths["md"].read_text())
     print(paths["cells"].read_text())

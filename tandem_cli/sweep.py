@@ -108,10 +108,17 @@ class Cell:
         )
 
 
-def grid(fast: bool = False) -> list[Cell]:
+def grid(
+    fast: bool = False,
+    losses: tuple[float, ...] = LOSSES,
+    jitters_ms: tuple[float, ...] = JITTERS_MS,
+    dup_reorder: tuple[bool, ...] = DUP_REORDER,
+) -> list[Cell]:
+    """The cells flown: the fast pair, or every combination of the given axes (default:
+    the full grid), dup+reorder outermost, then loss, then jitter."""
     if fast:
         return [Cell(*c) for c in FAST_CELLS]
-    return [Cell(lo, j, d) for d in DUP_REORDER for lo in LOSSES for j in JITTERS_MS]
+    return [Cell(lo, j, d) for d in dup_reorder for lo in losses for j in jitters_ms]
 
 
 def vehicle_end(emu: Any, i: int) -> tuple[bool, str]:

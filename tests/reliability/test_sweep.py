@@ -5,6 +5,7 @@ go-arounds). The full grid is `tandem netem --sweep --seeds 5` (docs/reliability
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 
@@ -12,8 +13,11 @@ import pytest
 
 from tandem_cli.sweep import (
     MISSIONS,
+    PAPER,
+    RADIO,
     Cell,
     aggregate,
+    grid,
     markdown_cells,
     run_sweep,
     wilson,
@@ -35,6 +39,29 @@ def test_wilson_interval_against_known_values() -> None:
     assert wilson(0, 0) == (0.0, 1.0)
     with pytest.raises(ValueError, match="k"):
         wilson(6, 5)
+
+
+def test_grid_selects_the_asked_axes_and_the_cli_refuses_bad_ones(capsys) -> None:
+    full = grid()
+    assert len(full) == 40 and full[0] == Cell(0.0, 0.0, False) and full[-1].dup_reorder
+    sub = grid(losses=(0.0, 0.1, 0.2), jitters_ms=(0.0, 50.0, 100.0), dup_reorder=(False,))
+    assert len(sub) == 9 and {c.loss for c in sub} == {0.0, 0.1, 0.2}
+    assert [c.jitter_ms for c in sub[:3]] == [0.0, 50.0, 100.0] and not any(
+        c.dup_reorder for c in sub
+    )
+    assert RADIO.law == "smooth" and RADIO.position_loop == "bridge" and PAPER.law is None
+    from tandem_cli.cli import main
+
+    for argv, msg in (
+        (["--losses", "0,x"], "comma-separated"),
+        (["--losses", "2"], "--losses: probabilities must be <= 1"),
+        (["--jitters", "-5"], "finite numbers >= 0"),
+        (["--jitters", "99999"], "--jitters: jitter_ms"),
+    ):
+        usage = "x" in argv[1] or "-" in argv[1]  # argparse's own refusal
+        with pytest.raises(SystemExit) if usage else contextlib.nullcontext():
+            assert main(["netem", "--sweep", *argv]) == 2
+        assert msg in capsys.readouterr().err, argv
 
 
 def _row(seed: int, result: str, td: float | None, ga: int, hard: bool = False) -> dict:
