@@ -105,10 +105,14 @@ MAX_KEPT = 256  # COMMAND_ACKs and STATUSTEXTs kept
 # quiet 2-core host (guidance/latency.py), so the leak must exceed that
 CLOCK_LEAK = 0.05
 YAW_IGNORE = 1 << 10  # SET_POSITION_TARGET_LOCAL_NED type_mask: yaw ignored
-# a parameter request or set is repeated this often within its timeout: over a link losing
-# 20 % each way a round trip fails 36 % of the time, and three tries left one of the
-# preflight's dozen parameters unanswered in 5 of 18 sweep runs (0.36^8 = 3e-4 per name)
+# a parameter request or set, or a command, is repeated this often within its timeout: over
+# a link losing 20 % each way a round trip fails 36 % of the time, and three tries left one
+# of the preflight's dozen parameters unanswered in 5 of 18 sweep runs, an arming command
+# unacknowledged in 1 of 45 (0.36^8 = 3e-4 per request)
 PARAM_ATTEMPTS = 8
+# an accepted arm or mode change must show in a heartbeat within this: PX4 sends one a
+# second, and at 20 % loss two in a row were lost in 1 of 45 sweep runs (two within 2 s)
+CONFIRM_S = 3.0
 
 
 class Result(enum.Enum):
@@ -582,10 +586,11 @@ class AutopilotLink:
         command: int,
         params: tuple[float, ...],
         timeout: float = 3.0,
-        retries: int = 3,
+        retries: int = PARAM_ATTEMPTS,
         tick: Callable[[], None] | None = None,
     ) -> Result:
-        """COMMAND_LONG and its COMMAND_ACK (matched by command; duplicates tolerated)."""
+        """COMMAND_LONG and its COMMAND_ACK (matched by command; duplicates tolerated),
+        sent up to `retries` times within `timeout` (a lossy link: see PARAM_ATTEMPTS)."""
         if self.sysid is None:
             return Result.NO_SYSTEM
         per_try = timeout / max(1, retries)
@@ -608,7 +613,7 @@ class AutopilotLink:
 
     def arm(self, tick: Callable[[], None] | None = None) -> Result:
         res = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), tick=tick)
-        if res is Result.SUCCESS and not self._wait(lambda: self.armed, 2.0, tick):
+        if res is Result.SUCCESS and not self._wait(lambda: self.armed, CONFIRM_S, tick):
             return Result.NOT_CONFIRMED
         return res
 
@@ -618,7 +623,7 @@ class AutopilotLink:
         )
 
     def set_mode(
-        self, mode: Mode, tick: Callable[[], None] | None = None, confirm_s: float = 2.0
+        self, mode: Mode, tick: Callable[[], None] | None = None, confirm_s: float = CONFIRM_S
     ) -> Result:
         """DO_SET_MODE(base CUSTOM, main, sub); success once the heartbeat shows the mode."""
         res = self.command(

@@ -1,4 +1,5 @@
-"""Parameter reads and sets over a lossy link: asked again until answered (bridge.links).
+"""Parameter reads and sets, and commands, over a lossy link: asked again until answered
+(bridge.links).
 
 Over 20 % loss each way a round trip fails 36 % of the time; with three tries the sweep's
 preflight found one of its dozen parameters unanswered in 5 of 18 runs. The link now asks
@@ -9,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 
 from bridge.links import PARAM_ATTEMPTS, AutopilotLink, Result
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
@@ -74,3 +76,11 @@ def test_a_set_lost_several_times_is_still_confirmed(link) -> None:
     assert link.set_param("COM_OBL_RC_ACT", 5, integer=True, timeout=1.6) is Result.SUCCESS
     assert sw.sent == 6
     assert link.get_param("COM_OBL_RC_ACT") == 5
+
+
+def test_a_command_lost_several_times_is_still_acknowledged(link) -> None:
+    """COMMAND_LONG is sent again within its timeout until acknowledged (here a
+    MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION, the first 5 sends lost)."""
+    sw = _swallow(link, "command_long_send", 5)
+    res = link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, (148.0,), timeout=1.6)
+    assert res is Result.SUCCESS and sw.sent == 6
