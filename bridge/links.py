@@ -111,8 +111,9 @@ YAW_IGNORE = 1 << 10  # SET_POSITION_TARGET_LOCAL_NED type_mask: yaw ignored
 # unacknowledged in 1 of 45 (0.36^8 = 3e-4 per request)
 PARAM_ATTEMPTS = 8
 # an accepted arm or mode change must show in a heartbeat within this: PX4 sends one a
-# second, and at 20 % loss two in a row were lost in 1 of 45 sweep runs (two within 2 s)
-CONFIRM_S = 3.0
+# second; at 20 % loss each way the heartbeats of 2 s were lost in 2 of 45 sweep runs, and
+# of 3 s still in one of them re-flown (0.2^5 = 3e-4; only the mission's start waits)
+CONFIRM_S = 5.0
 
 
 class Result(enum.Enum):

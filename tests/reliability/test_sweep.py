@@ -1,13 +1,15 @@
-"""The tolerance sweep, CI variant: the stationary mission through one relay per vehicle on
-the sim clock, clean (seed 1) and at the target (10 % loss, 50 ms jitter each way) with two
-seeds; the multi-seed aggregation (delivery rate, Wilson interval, worst touchdown,
-go-arounds). The full grid is `tandem netem --sweep --seeds 5` (docs/reliability.md)."""
+"""The tolerance sweep, CI variant: missions through one relay per vehicle on the sim
+clock, flown the radio way (the sweep's default): the stationary mission clean, both
+missions at the target (10 % loss, 50 ms jitter each way); the multi-seed aggregation
+(delivery rate, Wilson interval, worst touchdown, go-arounds) on its own rows; the grid
+selection. The full grid is `tandem netem --sweep --seeds 5` (docs/reliability.md)."""
 
 from __future__ import annotations
 
 import contextlib
 import json
 import math
+from dataclasses import asdict
 
 import pytest
 
@@ -84,21 +86,20 @@ def test_aggregate_counts_rates_worst_touchdown_and_go_arounds() -> None:
 
 @pytest.mark.slow
 def test_ci_sweep_delivers_at_the_target_and_ends_safely(tmp_path) -> None:
+    """The radio flight (the sweep's default) at the issue's target cell, 10 % loss and
+    50 ms of jitter each way: both missions deliver softly (5 of 5 seeds each in
+    docs/reliability.md), every run ends safely on the emulator's truth."""
     clean = run_sweep([Cell(0.0, 0.0, False)], tmp_path / "a", seed=1, jobs=1,
                       missions=MISSIONS[:1])  # fmt: skip
-    target = run_sweep([Cell(0.10, 50.0, False)], tmp_path / "b", jobs=2,
-                       missions=MISSIONS[:1], seeds=(1, 2))  # fmt: skip
+    target = run_sweep([Cell(0.10, 50.0, False)], tmp_path / "b", jobs=2, seeds=(1,))
     rows = clean + target
-    assert [r["seed"] for r in target] == [1, 2]
+    assert [r["case"] for r in target] == ["thetaL-90", "M1"]
     for r in rows:
+        assert r["flight"] == asdict(RADIO), r
         assert set(r["vehicles_after"]) <= SAFE_ENDS, r
         assert not r["hard_landing"], r  # never a hard landing
-        assert r["result"] in ("delivered", "held"), r
-        if r["result"] == "delivered":
-            assert r["touchdown_v_rel_mps"] < 0.2 and r["t_land_s"] is not None
-        else:  # a commanded hold with the reason
-            assert r["reason"] and r["final_state"] in ("HOLD", "ABORTED"), r
-    assert clean[0]["result"] == "delivered", clean[0]
+        assert r["result"] == "delivered", r
+        assert r["touchdown_v_rel_mps"] < 0.2 and r["t_land_s"] is not None
     assert clean[0]["relay_lost"] == [0, 0]
     # the relay really dropped ~10 % of each vehicle's traffic
     for r in target:
@@ -109,10 +110,12 @@ def test_ci_sweep_delivers_at_the_target_and_ends_safely(tmp_path) -> None:
             assert 0.01 < r["one_way_latency_s"][v] < 0.06, r["one_way_latency_s"]
     paths = write_reports(rows, tmp_path, {"test": True})
     cells = json.loads(paths["json"].read_text())["cells"]
-    assert [c["runs"] for c in cells] == [1, 2]
-    tgt = cells[1]
-    assert tgt["delivered"] + tgt["held"] == 2 and tgt["hard_landings"] == 0
-    lo, hi = tgt["ci95"]
-    assert lo <= tgt["rate"] <= hi and not math.isnan(lo)
-    assert "| 10% | 50 | off | thetaL-90 | 2 |" in paths["cells"].read_text()
+    assert [(c["case"], c["runs"], c["delivered"]) for c in cells] == [
+        ("thetaL-90", 1, 1),
+        ("thetaL-90", 1, 1),
+        ("M1", 1, 1),
+    ]
+    lo, hi = cells[2]["ci95"]
+    assert lo <= cells[2]["rate"] <= hi and not math.isnan(lo)
+    assert "| 10% | 50 | off | M1 | 1 |" in paths["cells"].read_text()
     assert paths["png"].stat().st_size > 10_000
