@@ -118,9 +118,6 @@ class TerminalIntegral:
             self.b = b if n <= self.bound else b * (self.bound / n)
         return self.b.copy()
 
-    def reset(self) -> None:
-        self.b = np.zeros(2)
-
 
 class TerminalCommand(NamedTuple):
     a_u: np.ndarray  # applied (limited)
