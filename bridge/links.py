@@ -178,11 +178,8 @@ class Setpoint:
     yaw_rate: float = 0.0
 
     def is_finite(self) -> bool:
-        return bool(
-            np.all(np.isfinite(self.pos))
-            and np.all(np.isfinite(self.vel))
-            and np.all(np.isfinite(self.acc))
-        )
+        """Every position, velocity and acceleration component finite."""
+        return all(math.isfinite(x) for v in (self.pos, self.vel, self.acc) for x in v)
 
 
 @dataclass

@@ -35,7 +35,7 @@ def stale_telemetry(name: str, age_s: float, timeout_s: float) -> str | None:
 
 
 def non_finite_telemetry(name: str, pos: np.ndarray, vel: np.ndarray) -> str | None:
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+    if not all(math.isfinite(x) for v in (pos, vel) for x in v):
         return f"{name}: non-finite telemetry"
     return None
 
@@ -55,7 +55,7 @@ def stretched_link(length_m: float, L: float, tolerance_m: float, what: str) -> 
 def geofence(name: str, p_ned: np.ndarray, radius_m: float, ceiling_m: float) -> str | None:
     """A vehicle beyond the horizontal radius about the common origin or above the ceiling."""
     p = p_ned
-    if float(np.hypot(p[0], p[1])) > radius_m or -p[2] > ceiling_m:
+    if math.hypot(p[0], p[1]) > radius_m or -p[2] > ceiling_m:
         return (
             f"geofence: {name} at N {p[0]:.1f} E {p[1]:.1f} alt {-p[2]:.1f} m "
             f"(radius {radius_m} m, ceiling {ceiling_m} m)"

@@ -361,11 +361,11 @@ class Mission:
             ages[link.name] = max(0.0, now_v - link.kin.t_boot_ms * 1e-3)
             ups.append(one_way)
             offsets.append(offset)
-        up = float(np.mean(ups)) if ups else 0.0
+        up = sum(ups) / len(ups) if ups else 0.0
         if platform_age_s is not None:
             extra = 0.0
             if self.cfg.lockstep and offsets:  # the world is ahead of our mission clock
-                extra = max(0.0, float(np.mean(offsets)))
+                extra = max(0.0, sum(offsets) / len(offsets))
             ages["platform"] = (
                 max(0.0, platform_age_s + extra) if self.cfg.latency_compensation else 0.0
             )

@@ -7,12 +7,19 @@ from the two UAVs. Every function takes (2,)-vectors or (..., 2) arrays.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from guidance.xp import ops
 
 
 def _unit(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(e, n): the link's unit vector and its left normal (one xi: plain floats, the
+    real-time loop's case; a batch: arrays)."""
+    if isinstance(xi, (float, int)) or np.ndim(xi) == 0:
+        c, s = math.cos(float(xi)), math.sin(float(xi))
+        return np.array((c, s)), np.array((-s, c))
     xi = np.asarray(xi, dtype=float)
     return np.stack([np.cos(xi), np.sin(xi)], axis=-1), np.stack([-np.sin(xi), np.cos(xi)], axis=-1)
 
@@ -36,7 +43,7 @@ def uav_velocities(
     """(v_A, v_B) from U's velocity, xi and omega (eqn:compvab)."""
     _, n = _unit(xi)
     v_u = np.asarray(v_u, dtype=float)
-    w = _col(omega)
+    w = float(omega) if np.ndim(omega) == 0 else _col(omega)
     return v_u + w * sigma * L * n, v_u - w * (1.0 - sigma) * L * n
 
 
@@ -72,6 +79,11 @@ def uav_accelerations(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(a_A, a_B) from U's acceleration and the link's xi, omega, alpha (eqn:compamab)."""
     a_u = np.asarray(a_u, dtype=float)
+    if a_u.ndim == 1 and all(np.ndim(v) == 0 for v in (xi, omega, alpha)):  # one state
+        aax, aay, abx, aby = uav_accelerations_xy(
+            float(a_u[0]), float(a_u[1]), float(xi), float(omega), float(alpha), L, sigma
+        )
+        return np.array((aax, aay)), np.array((abx, aby))
     xi, omega, alpha = (np.asarray(v, dtype=float) for v in (xi, omega, alpha))
     aax, aay, abx, aby = uav_accelerations_xy(a_u[..., 0], a_u[..., 1], xi, omega, alpha, L, sigma)
     return np.stack([aax, aay], axis=-1), np.stack([abx, aby], axis=-1)

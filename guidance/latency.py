@@ -66,6 +66,7 @@ class ClockSync:
         self._offsets: deque[float] = deque(maxlen=window)
         self._rtts: deque[float] = deque(maxlen=window)
         self.rejected = 0
+        self._fit: _Fit | None = None  # the window's fit, until the next answer
 
     def add(self, t1_ns: int, t2_ns: int, t3_ns: int) -> bool:
         """One answer (our send time, the vehicle's time, our receive time; ns). An
@@ -82,6 +83,7 @@ class ClockSync:
         self._t_mid.append(t_mid)
         self._offsets.append((t2_ns - 0.5 * (t1_ns + t3_ns)) * 1e-9)
         self._rtts.append(rtt)
+        self._fit = None
         return True
 
     def estimate(self, t_ns: int | None = None) -> SyncEstimate | None:
@@ -92,20 +94,40 @@ class ClockSync:
         offset, no drift. None before the first answer."""
         if not self._rtts:
             return None
+        if self._fit is None:  # the window changes once per answer, the estimate per cycle
+            self._fit = self._fit_window()
+        f = self._fit
+        if f.skew is None:
+            return SyncEstimate(f.offset_s, f.rtt_s, f.n)
+        at = f.t_last if t_ns is None else t_ns * 1e-9
+        return SyncEstimate(f.offset_s + f.skew * (at - f.t_mean), f.rtt_s, f.n, f.skew)
+
+    def _fit_window(self) -> _Fit:
+        """The fit `estimate` evaluates: the kept exchanges' mean offset at their mean
+        time and the slope (None: too few or too close together for one)."""
         rtt = np.asarray(self._rtts)
         med = float(np.median(rtt))
         t = np.asarray(self._t_mid)
         off = np.asarray(self._offsets)
         keep = rtt <= 1.5 * med + 1e-3
         t, off = t[keep], off[keep]
-        at = t[-1] if t_ns is None else t_ns * 1e-9
         if len(t) < 3 or t[-1] - t[0] < MIN_FIT_SPAN_S:
-            return SyncEstimate(float(np.median(off)), med, len(rtt))
-        tc = t - t.mean()
+            return _Fit(float(np.median(off)), med, len(rtt), None, float(t[-1]), 0.0)
+        t_mean = float(t.mean())
+        tc = t - t_mean
         skew = float(np.dot(tc, off - off.mean()) / np.dot(tc, tc))
         skew = min(MAX_SKEW, max(-MAX_SKEW, skew))
-        offset = float(off.mean() + skew * (at - t.mean()))
-        return SyncEstimate(offset, med, len(rtt), skew)
+        return _Fit(float(off.mean()), med, len(rtt), skew, float(t[-1]), t_mean)
+
+
+@dataclass(frozen=True)
+class _Fit:
+    offset_s: float  # at t_mean (no skew: the median offset)
+    rtt_s: float
+    n: int
+    skew: float | None
+    t_last: float  # the newest kept exchange (s, our clock)
+    t_mean: float
 
 
 def predict(

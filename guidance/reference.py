@@ -88,7 +88,9 @@ class FormationReference:
     def tracking_error(self, p_a: np.ndarray, p_b: np.ndarray) -> float:
         """The larger of the two UAVs' distances from their reference positions."""
         ra, rb = uav_positions(self.p_u, self.xi, self.L, self.sigma)
-        return float(max(np.hypot(*(ra - p_a)), np.hypot(*(rb - p_b))))
+        return max(
+            math.hypot(ra[0] - p_a[0], ra[1] - p_a[1]), math.hypot(rb[0] - p_b[0], rb[1] - p_b[1])
+        )
 
 
 @dataclass

@@ -39,6 +39,34 @@ def test_round_trip(sigma: float) -> None:
 
 
 @pytest.mark.parametrize("sigma", SIGMAS)
+def test_one_state_equals_its_row_of_the_batch(sigma: float) -> None:
+    """The single-state path (plain floats: the real-time loop's) gives the batch's row
+    to the last bit or two, for floats and 0-d numpy inputs alike."""
+    rng = np.random.default_rng(8)
+    n = 50
+    p_u, v_u, a_u = (rng.uniform(-100, 100, (n, 2)) for _ in range(3))
+    xi = rng.uniform(-np.pi, np.pi, n)
+    omega, alpha = rng.uniform(-1, 1, n), rng.uniform(-4, 4, n)
+    batch = (
+        uav_positions(p_u, xi, L, sigma),
+        uav_velocities(v_u, xi, omega, L, sigma),
+        uav_accelerations(a_u, xi, omega, alpha, L, sigma),
+    )
+    for i in range(n):
+        for cast in (float, np.float64):
+            w, al, x = cast(omega[i]), cast(alpha[i]), cast(xi[i])
+            one = (
+                uav_positions(p_u[i], x, L, sigma),
+                uav_velocities(v_u[i], x, w, L, sigma),
+                uav_accelerations(a_u[i], x, w, al, L, sigma),
+            )
+            for (ba, bb), (oa, ob) in zip(batch, one, strict=True):
+                assert oa.shape == ob.shape == (2,)
+                np.testing.assert_allclose(oa, ba[i], rtol=1e-14, atol=1e-12)
+                np.testing.assert_allclose(ob, bb[i], rtol=1e-14, atol=1e-12)
+
+
+@pytest.mark.parametrize("sigma", SIGMAS)
 def test_velocities_and_accelerations_are_derivatives_of_positions(sigma: float) -> None:
     """eqn:compvab / eqn:compamab against finite differences of ch8_eq:rau_rbu."""
 
