@@ -261,9 +261,10 @@ class GuidanceCycle:
 
     def command(
         self, f: Formation, a_u: np.ndarray, alpha: float, a_a: np.ndarray, a_b: np.ndarray,
-        down: float, v_down: float, dt: float,
+        down: float, v_down: float, dt: float, down_b: float | None = None,
     ) -> tuple[Setpoint, Setpoint]:  # fmt: skip
-        """Both setpoints for a commanded (a_U, alpha) and UAV accelerations, limits last.
+        """Both setpoints for a commanded (a_U, alpha) and UAV accelerations, limits last;
+        the altitude reference `down` for both, or for A with B's `down_b` (the flare).
 
         The guidance's speed limiter can ask more than a_max when a real vehicle's measured
         speed is already above the limit: here no UAV gets beyond a_max, U and the link
@@ -278,10 +279,11 @@ class GuidanceCycle:
         if c_u or c_a or c_b or alpha_c != alpha:
             self.info["clamped_cycles"] = self.info.get("clamped_cycles", 0) + 1
         alpha = alpha_c
+        down_b = down if down_b is None else down_b
         if self.cfg.setpoint_mode == "accel":
             return (
                 sp.accel_with_altitude(fr, oa, a_a, down),
-                sp.accel_with_altitude(fr, ob, a_b, down),
+                sp.accel_with_altitude(fr, ob, a_b, down_b),
             )
         ref = self.anchor(f)
         ref.advance(a_u, alpha, dt)
@@ -295,11 +297,11 @@ class GuidanceCycle:
             wb = velocity_setpoint(rb.pos, rb.vel, f.xb, kp, v_max) + vb
             return (
                 sp.velocity_track(fr, oa, wa, ra.acc, down, v_down),
-                sp.velocity_track(fr, ob, wb, rb.acc, down, v_down),
+                sp.velocity_track(fr, ob, wb, rb.acc, down_b, v_down),
             )
         return (
             sp.track(fr, oa, ra.pos + pa, ra.vel + va, ra.acc, down, v_down),
-            sp.track(fr, ob, rb.pos + pb, rb.vel + vb, rb.acc, down, v_down),
+            sp.track(fr, ob, rb.pos + pb, rb.vel + vb, rb.acc, down_b, v_down),
         )
 
     def _kept(

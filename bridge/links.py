@@ -114,6 +114,10 @@ PARAM_ATTEMPTS = 8
 # second; at 20 % loss each way the heartbeats of 2 s were lost in 2 of 45 sweep runs, and
 # of 3 s still in one of them re-flown (0.2^5 = 3e-4; only the mission's start waits)
 CONFIRM_S = 5.0
+# in lockstep a verb waits on the mission clock (a heartbeat comes once a second of it);
+# a lossy emulated link ran the world at 0.55-0.6 x wall time, so a 5 s wait on the wall
+# saw 2-3 heartbeats. This many x the timeout of wall time still ends a frozen world's wait
+WAIT_WALL_FACTOR = 3.0
 
 
 class Result(enum.Enum):
@@ -257,6 +261,9 @@ class AutopilotLink:
         # TIMESYNC (guidance.latency): our clock (ns; the mission sets it), the requests
         # in flight (an answer to anything else is not ours), the clock relation
         self.clock_ns: Callable[[], int] = time.monotonic_ns
+        # what a verb's timeout is measured on (s): wall time, or in lockstep the mission's
+        # clock, which a lossy emulated link slows (the world waits for the setpoints)
+        self.wait_clock_s: Callable[[], float] = time.monotonic
         self.sync = ClockSync()
         self._ts_sent: list[int] = []
         # vehicle boot clock -> our monotonic clock: min over samples of (arrival - stamp),
@@ -739,15 +746,23 @@ class AutopilotLink:
     def _wait(
         self, cond: Callable[[], bool], timeout: float, tick: Callable[[], None] | None
     ) -> bool:
-        deadline = time.monotonic() + timeout
+        """Poll until `cond()` or `timeout` s of the wait clock (`wait_clock_s`; in lockstep
+        the mission's) have passed; never longer than `timeout` of wall time while that
+        clock stands still (no telemetry), WAIT_WALL_FACTOR x `timeout` once it moves."""
+        clock = self.wait_clock_s
+        start = clock()
+        deadline = start + timeout
+        wall0 = time.monotonic()
         while True:
             self.poll()
             if cond():
                 return True
             if tick is not None:
                 tick()
-            left = deadline - time.monotonic()
-            if left <= 0.0:
+            now = clock()
+            wall_limit = timeout if now <= start else WAIT_WALL_FACTOR * timeout
+            left = deadline - now
+            if left <= 0.0 or time.monotonic() - wall0 >= wall_limit:
                 return False
             wait_readable([self], min(left, 0.01))
 

@@ -196,6 +196,7 @@ class Mission:
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
         self.down_ref = 0.0
+        self._downs: dict[str, float] = {}  # each vehicle's altitude reference (terminal)
         self.deck_down = 0.0
         self.gate: dict[str, Any] = {}
         self.terminal_info: dict[str, Any] = self.cycle.info
@@ -255,6 +256,8 @@ class Mission:
         for link in self.links:
             link.on_message = self._telemetry
             link.clock_ns = self.clock_ns
+            if cfg.lockstep:  # a verb's timeout in the world's time (AutopilotLink._wait)
+                link.wait_clock_s = self.now_s
         feed.rules = cfg.feed_rules
         if cfg.lockstep:  # sim-clock stamps are judged against the mission clock
             feed.sim_now_us = self.platform_now_us
@@ -934,7 +937,7 @@ class Mission:
             pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
             pa, va, pb, vb = self._positions()
             self._record_latency()
-            m = Measured(pa, va, pb, vb, pp, vp, ap)
+            m = self._on_deck_measured(Measured(pa, va, pb, vb, pp, vp, ap))
             self._check_geometry(*self._on_deck(pa, pb, pp))
             timer.lap("state")
             if self.state == st.TAKEOFF:
@@ -981,6 +984,22 @@ class Mission:
             for n, p in (("A", pa), ("B", pb))
         )
         return a, b
+
+    def _on_deck_measured(self, m: Measured) -> Measured:
+        """What the terminal phase flies and judges on: a vehicle already found on the deck
+        counts where it touched, carried with the deck, at the deck's velocity (its
+        estimate drifts while it stands: on PX4 SIH the gate read the drift of the first
+        vehicle down as U's relative speed, 0.202 m/s, and sent both round again while
+        the second was still descending). The touchdown itself is judged on raw samples."""
+        if self.state != st.TERMINAL or not self._touched_at:
+            return m
+        (pa, va), (pb, vb) = (
+            (on_deck_position(self._touched_at[n], self._deck_at_touch[n], m.pp), m.vp.copy())
+            if n in self._touched_at
+            else (p, v)
+            for n, p, v in ((self.a.name, m.pa, m.va), (self.b.name, m.pb, m.vb))
+        )
+        return replace(m, pa=pa, va=va, pb=pb, vb=vb)
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
@@ -1110,8 +1129,10 @@ class Mission:
             cycle, self.tgate, self._gate_limits, t, m, f, g, self.down_ref, target_down,
             self._cycle_dt, self.ages, self._approach,
             self._smoother if self._gnss_on else None,  # estimates: noisy quantities smoothed
+            (self.contacts[self.a.name].in_contact, self.contacts[self.b.name].in_contact),
         )  # fmt: skip
         self.down_ref = out_t.down_ref
+        self._downs = dict(zip((self.a.name, self.b.name), out_t.downs, strict=True))
         if out_t.decision.event:
             self._event(out_t.decision.event, out_t.decision.level)
         if out_t.decision.phase == DESCEND and out_t.decision.event:  # an attempt cleared:
@@ -1154,7 +1175,7 @@ class Mission:
             w = self.contacts[link.name]
             was = w.in_contact
             w.update(
-                t, deck - float(p[2]), float(v[2]), self.down_ref - float(p[2]),
+                t, deck - float(p[2]), float(v[2]), self._downs[link.name] - float(p[2]),
                 link.landed_state == ON_GROUND,
             )  # fmt: skip
             if w.in_contact and not was:

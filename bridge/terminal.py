@@ -141,6 +141,24 @@ def descend(
     return down_ref, (rate if down_ref < floor else 0.0)
 
 
+def flare_refs(
+    down_ref: float, downs: tuple[float, float], in_contact: tuple[bool, bool]
+) -> tuple[float, tuple[float, float]]:
+    """The flare's altitude references (NED down): the common one, kept at most
+    `FLARE_LEAD_M` below the lower of the vehicles still in the air, and each vehicle's,
+    at most `FLARE_LEAD_M` below itself (else the lag built up at the descent speed is
+    flown off onto the deck). Each vehicle leads only itself because the deck's height
+    differs by decimetres between the vehicles' frames (their GNSS origins): one common
+    reference led by the higher vehicle held the other above its own deck (PX4 SIH: B met
+    the ground 3.7 s after A, creeping at 0.04 m/s) or lifted the first one down off it.
+    With both on the deck the common reference is no longer held back."""
+    free = [d for d, c in zip(downs, in_contact, strict=True) if not c]
+    if free:
+        down_ref = min(down_ref, max(free) + FLARE_LEAD_M)
+    lead_a, lead_b = (d + FLARE_LEAD_M for d in downs)
+    return down_ref, (min(down_ref, lead_a), min(down_ref, lead_b))
+
+
 def press_target(p_contact_ned: np.ndarray) -> np.ndarray:
     """Where a UAV on the deck is held while its disarm is acknowledged: `TOUCH_PRESS_M`
     below where it touched (pressed onto the deck, wherever the deck really is)."""
@@ -207,6 +225,7 @@ class GatedOut(NamedTuple):
     decision: Decision
     state: GateState
     height_m: float  # the lower UAV's height above the deck (predicted states)
+    downs: tuple[float, float]  # A's and B's altitude references (the flare: `flare_refs`)
 
 
 def gate_state(
@@ -239,7 +258,7 @@ def gated_step(
     cycle: GuidanceCycle, gate: TerminalGate, lim: GateLimits, t: float, m: Measured,
     f: Formation, g: Formation, down_ref: float, target_down: float, dt: float,
     ages: dict[str, float], approach: tuple[float | None, float | None],
-    smoother: GateSmoother | None = None,
+    smoother: GateSmoother | None = None, in_contact: tuple[bool, bool] = (False, False),
 ) -> GatedOut:  # fmt: skip
     """One terminal cycle with the gate: judge (entry in ALIGN, descent in DESCEND), step
     the go-around logic, then track the platform and move the altitude reference: down
@@ -247,7 +266,8 @@ def gated_step(
     at `climb_mps`. The tracking law closes U's loop on the measured U (over a 20 m/s
     platform the vehicles lag their reference by ~0.3 m: tracking the reference would
     never bring the measured range under the gate's) and the link's on the guided link
-    (the measured angle in that loop amplifies its limit cycle beyond 5 deg)."""
+    (the measured angle in that loop amplifies its limit cycle beyond 5 deg).
+    `in_contact`: A and B already found on the deck in this descent (`flare_cap`)."""
     cfg = cycle.cfg
     first = not gate.attempts
     if not first:  # the approach is judged at the first entry only
@@ -265,18 +285,21 @@ def gated_step(
     dec = gate.step(t, verdict, height, at_height, final)
     if dec.phase == DESCEND:
         down_ref, v_down = descend(down_ref, deck, cfg.descent_mps, dt)
-        if deck - down_ref < FLARE_M:  # the flare: never more than FLARE_LEAD_M ahead of the
-            # higher vehicle (else the lag built up at descent_mps is flown off onto the deck)
-            down_ref = min(down_ref, min(float(m.pa[2]), float(m.pb[2])) + FLARE_LEAD_M)
+        downs = (down_ref, down_ref)
+        if deck - down_ref < FLARE_M:
+            down_ref, downs = flare_refs(down_ref, (float(m.pa[2]), float(m.pb[2])), in_contact)
     else:  # waiting at, or climbing back to, the mission height
         down_ref = max(target_down, down_ref - cfg.climb_mps * dt)
         v_down = -cfg.climb_mps if down_ref > target_down else 0.0
+        downs = (down_ref, down_ref)
     plan, ti = cycle.guidance.plan, cycle.terminal_integral
     bias = ti.b.copy() if ti.ki > 0.0 and not gs.stationary else None
     tc = terminal_command(plan, f.p_u, f.v_u, g.xi, g.omega, g.xp, g.xvp, g.axp, bias=bias)
     if bias is not None:  # frozen while the command is limited (anti-windup)
         ti.update(f.xp - f.p_u, dt, float(np.hypot(*tc.a_u)) >= plan.envelope.a_u_max - 1e-9)
-    setpoints = cycle.command(f, tc.a_u, tc.alpha, tc.a_a, tc.a_b, down_ref, v_down, dt)
+    setpoints = cycle.command(
+        f, tc.a_u, tc.alpha, tc.a_a, tc.a_b, downs[0], v_down, dt, down_b=downs[1]
+    )
     theta = math.atan2(f.xp[1] - f.p_u[1], f.xp[0] - f.p_u[0])
     frame = drawn(
         cycle.case.link.L, m, f.p_u, math.nan, math.nan, tc.S_xi, gs.r, theta, math.nan,
@@ -289,7 +312,7 @@ def gated_step(
         v_rel_mps=gs.v_rel,
     )
     cycle.info["max_range_m"] = max(cycle.info.get("max_range_m", 0.0), gs.r)
-    return GatedOut(setpoints, down_ref, frame, dec, gs, height)
+    return GatedOut(setpoints, down_ref, frame, dec, gs, height, downs)
 
 
 def contact(

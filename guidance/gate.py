@@ -460,7 +460,11 @@ class ContactWatch:
             if landed
             else f"within {self.touch_height_m:g} m of the deck's altitude"
             if abs(height_m) < self.touch_height_m
-            else f"stopped {height_m:.2f} m above the deck's altitude"
+            else (
+                f"stopped {height_m:.2f} m above the deck's altitude"
+                if math.isfinite(height_m)
+                else "stopped against the ground"  # the landing's watch: no height judged
+            )
             if self._still_since is not None and t_s - self._still_since >= self.hold_s
             else ""
         )

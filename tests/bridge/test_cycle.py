@@ -21,15 +21,18 @@ from bridge.terminal import (
     DECK_MARGIN_M,
     FLARE_M,
     LAND_MPS,
+    SOFT_VERTICAL_MPS,
     TOUCH_HEIGHT_M,
     TOUCHDOWN_TOL_M,
     descend,
+    flare_refs,
     judge_delivery,
     judge_touchdown,
     terminal_step,
 )
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.formation import link_angle, link_rate
+from guidance.gate import ContactWatch
 from guidance.platform import acceleration, rk4_step
 
 O = Geodetic(47.397742, 8.545594, 488.0)
@@ -246,6 +249,49 @@ def test_descent_profile_flares_over_the_deck_and_ends_below_it() -> None:
     assert t_slow == pytest.approx((FLARE_M + DECK_MARGIN_M) / LAND_MPS, abs=0.05)
     d1, v1 = descend(-10.0, 0.0, 1.0, dt)
     assert d1 == pytest.approx(-9.99) and v1 == 1.0
+
+
+def _flare_landing(decks: tuple[float, float]) -> tuple[list[float | None], list[float]]:
+    """Two vehicles flying the flare on PX4's vertical law (vz = feed-forward + MPC_Z_P 1.0
+    x error, the ground a floor at each one's deck, in the common frame) from FLARE_M above
+    the higher deck; ContactWatch finds each contact. (contact times, speeds at contact)."""
+    dt, kp = 0.01, 1.0
+    z = [min(decks) - FLARE_M + 0.01] * 2
+    down = z[0]
+    watches = [ContactWatch(), ContactWatch()]
+    t_contact: list[float | None] = [None, None]
+    for k in range(3000):
+        t = k * dt
+        down, v_ff = descend(down, min(decks), 1.0, dt)
+        in_contact = (watches[0].in_contact, watches[1].in_contact)
+        down, refs = flare_refs(down, (z[0], z[1]), in_contact)
+        for i in range(2):
+            vz = v_ff + kp * (refs[i] - z[i])
+            z_new = min(decks[i], z[i] + vz * dt)
+            vz = (z_new - z[i]) / dt
+            assert vz > -1e-9, "a vehicle on the flare is never sent up"
+            z[i] = z_new
+            if watches[i].update(t, decks[i] - z[i], vz, refs[i] - z[i], False) and (
+                t_contact[i] is None
+            ):
+                t_contact[i] = t
+        if all(tc is not None for tc in t_contact):
+            break
+    return t_contact, [w.vz_contact_mps for w in watches]
+
+
+@pytest.mark.parametrize("decks", [(0.0, 0.3), (0.0, -0.3), (0.0, 0.0)])
+def test_the_flare_brings_each_vehicle_onto_its_own_deck(decks: tuple[float, float]) -> None:
+    """The deck's height differs by decimetres between the vehicles' frames: the second
+    vehicle down follows the first within the time its extra height takes at the landing
+    speed (one reference led by the higher vehicle held it hovering: PX4 SIH, 3.7 s), and
+    both touch softly."""
+    t_contact, vz = _flare_landing(decks)
+    assert all(tc is not None for tc in t_contact), f"never on the deck: {t_contact}"
+    gap = abs(t_contact[0] - t_contact[1])  # type: ignore[operator]
+    extra = abs(decks[0] - decks[1])
+    assert gap <= extra / LAND_MPS + 0.5, (gap, extra)
+    assert max(vz) < SOFT_VERTICAL_MPS
 
 
 def test_touchdown_off_the_deck_is_not_a_delivery() -> None:

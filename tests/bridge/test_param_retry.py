@@ -7,12 +7,13 @@ preflight found one of its dozen parameters unanswered in 5 of 18 runs. The link
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from bridge.links import PARAM_ATTEMPTS, AutopilotLink, Result
+from bridge.links import PARAM_ATTEMPTS, WAIT_WALL_FACTOR, AutopilotLink, Result
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from tandem_cli.procs import free_port
 
@@ -84,3 +85,30 @@ def test_a_command_lost_several_times_is_still_acknowledged(link) -> None:
     sw = _swallow(link, "command_long_send", 5)
     res = link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, (148.0,), timeout=1.6)
     assert res is Result.SUCCESS and sw.sent == 6
+
+
+def _timed_wait(clock: Any, timeout: float) -> float:
+    """Wall seconds an unanswerable wait of `timeout` takes on the wait clock `clock`."""
+    link = AutopilotLink("udpin:127.0.0.1:0", "A")
+    try:
+        if clock is not None:
+            link.wait_clock_s = clock
+        t0 = time.monotonic()
+        assert not link._wait(lambda: False, timeout, None)
+        return time.monotonic() - t0
+    finally:
+        link.conn.close()
+
+
+def test_a_wait_runs_on_the_mission_clock_in_lockstep() -> None:
+    """A lossy emulated world runs slower than the wall (0.55-0.6 x in the sweep): a wait
+    for a heartbeat measured on the wall saw too few of them. On a mission clock at half
+    the wall's rate a 0.4 s wait lasts 0.8 s of wall time, at most WAIT_WALL_FACTOR x its
+    timeout; on a clock that stands still (no telemetry) the wall's timeout ends it."""
+    t0 = time.monotonic()
+    half = _timed_wait(lambda: 0.5 * (time.monotonic() - t0) + 1.0, 0.4)
+    assert 0.79 <= half < WAIT_WALL_FACTOR * 0.4
+    assert 0.39 <= _timed_wait(lambda: 7.0, 0.4) < 0.8  # frozen: the wall timeout
+    assert 0.39 <= _timed_wait(None, 0.4) < 0.8  # the default: wall time
+    crawl = _timed_wait(lambda: 0.01 * (time.monotonic() - t0) + 2.0, 0.2)
+    assert 0.59 <= crawl < 0.9  # the wall bound: 3 x 0.2 s
