@@ -28,8 +28,9 @@ APPROACH_BOUND_DEG = 6.0
 # 11's 2 deg, which 2 of 6 touchdowns on PX4 SIH missed (2.4, 3.2 deg): a 2 m link's angle
 # from GNSS-corrected positions ~8 cm apart from the truth is ~2 deg uncertain
 # A CI rehearsal measured 5.9 deg: B touched down 3.7 s after A (their GNSS-corrected
-# altitudes differed; B's flare crept at 0.04 m/s) and the link turned meanwhile, so the
-# bound is 7.5 deg; the second vehicle's slow flare is noted on issue 11
+# altitudes differed; B's flare crept at 0.04 m/s) and the link turned meanwhile. The
+# flare now leads each vehicle on its own (bridge.terminal.flare_refs; re-flown: B down
+# 0.48 s after A, 3.2 deg); the bound stays the gate's 5 deg on estimates plus their error
 LINK_BOUND_DEG = 7.5
 M1_LINK_WORST_BOUND_M = 1.5  # not issue 11's 0.4 m (see test_maneuvering_delivery_on_px4)
 # M1's approach on the truth: the gate's 2 deg on estimates (PX4_GATE_DEG) plus the
