@@ -11,7 +11,9 @@ Timelines: `t` (engagement time, vehicle clock) and `cycle`.
 
 Per-cycle rows are buffered and sent columnar (`send_columns`) once per `flush_every`
 cycles: one call per entity instead of one per entity per cycle, which keeps the 100 Hz
-loop's recording cost to microseconds. The sinks (file, spawned viewer, remote viewer) are
+loop's recording cost to microseconds. A batch's calls (22 entities, ~10 ms together) are
+spread over the following cycles, `sends_per_cycle` at a time, so no real-time cycle
+pays for a whole batch. The sinks (file, spawned viewer, remote viewer) are
 set together before anything is logged, so `--connect` and `--spawn` stream live while the
 file is still written.
 """
@@ -19,6 +21,8 @@ file is still written.
 from __future__ import annotations
 
 import json
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +80,7 @@ class Recorder:
         spawn: bool = False,
         connect: str | None = None,
         flush_every: int = 100,
+        sends_per_cycle: int = 3,
     ) -> None:
         self.rec = rr.RecordingStream(name)
         self.path = Path(path) if path is not None else None
@@ -103,6 +108,8 @@ class Recorder:
         colors = {"A": (230, 80, 60), "B": (60, 120, 230), "U": (240, 200, 40), "P": (40, 200, 90)}
         self.colors = colors
         self.flush_every = flush_every
+        self.sends_per_cycle = sends_per_cycle
+        self._pending: deque[Callable[[], None]] = deque()  # a batch's sends, not yet made
         self._rows: list[dict[str, np.ndarray | float]] = []
         self._trail: dict[str, list[np.ndarray]] = {k: [] for k in POINTS}
         self.cycles = 0
@@ -131,45 +138,15 @@ class Recorder:
         self._rows.append(row)
         self.cycles += 1
         if len(self._rows) >= self.flush_every:
-            self.flush()
+            self._batch()
+        for _ in range(min(self.sends_per_cycle, len(self._pending))):
+            self._pending.popleft()()
 
     def flush(self, final: bool = False) -> None:
-        """Send the buffered rows as columns; refresh the trails."""
-        if self._rows:
-            rows, self._rows = self._rows, []
-            idx = [
-                rr.TimeColumn("t", duration=np.array([r["t"] for r in rows])),
-                rr.TimeColumn("cycle", sequence=np.array([r["cycle"] for r in rows])),
-            ]
-            for k in POINTS:
-                pos = np.stack([r[f"p_{k}"] for r in rows])
-                self.rec.send_columns(
-                    f"/world/{k}", indexes=idx, columns=rr.Points3D.columns(positions=pos)
-                )
-            ab = np.stack([np.stack([r["p_A"], r["p_B"]]) for r in rows])
-            self.rec.send_columns(
-                "/world/link",
-                indexes=idx,
-                columns=rr.LineStrips3D.columns(strips=list(ab)),
-            )
-            for k in SCALARS:
-                vals = np.array([r[k] for r in rows])
-                self.rec.send_columns(
-                    f"/series/{k}", indexes=idx, columns=rr.Scalars.columns(scalars=vals)
-                )
-            for k in VECTORS:
-                vals = np.stack([r[k] for r in rows])
-                self.rec.send_columns(
-                    f"/series/{k}", indexes=idx, columns=rr.Scalars.columns(scalars=vals)
-                )
-        if self._trail["U"] and (final or self.cycles % (self.flush_every * 10) < self.flush_every):
-            for k in POINTS:
-                path = np.stack(self._trail[k])[:: max(1, len(self._trail[k]) // 2000)]
-                self.rec.log(
-                    f"/world/trail/{k}",
-                    rr.LineStrips3D([path], colors=[self.colors[k]], radii=[0.05]),
-                    static=True,
-                )
+        """Send everything buffered now (the rows as columns; the trails refreshed)."""
+        self._batch(final)
+        while self._pending:
+            self._pending.popleft()()
         if final:
             for k in POINTS:
                 self.rec.log(
@@ -177,6 +154,48 @@ class Recorder:
                     rr.Points3D.from_fields(colors=[self.colors[k]], radii=[0.3]),
                     static=True,
                 )
+
+    def _batch(self, final: bool = False) -> None:
+        """The buffered rows as one send per entity, queued (`_pending`: each builds its
+        columns when it runs); every tenth batch, and the last, also refreshes the trails."""
+        if self._rows:
+            rows, self._rows = self._rows, []
+            idx = [
+                rr.TimeColumn("t", duration=np.array([r["t"] for r in rows])),
+                rr.TimeColumn("cycle", sequence=np.array([r["cycle"] for r in rows])),
+            ]
+
+            def points(k: str) -> object:
+                return rr.Points3D.columns(positions=np.stack([r[f"p_{k}"] for r in rows]))
+
+            def link() -> object:
+                ab = np.stack([np.stack([r["p_A"], r["p_B"]]) for r in rows])
+                return rr.LineStrips3D.columns(strips=list(ab))
+
+            def scalars(k: str) -> object:
+                return rr.Scalars.columns(scalars=np.array([r[k] for r in rows]))
+
+            def vectors(k: str) -> object:
+                return rr.Scalars.columns(scalars=np.stack([r[k] for r in rows]))
+
+            for k in POINTS:
+                self._send(f"/world/{k}", idx, lambda k=k: points(k))
+            self._send("/world/link", idx, link)
+            for k in SCALARS:
+                self._send(f"/series/{k}", idx, lambda k=k: scalars(k))
+            for k in VECTORS:
+                self._send(f"/series/{k}", idx, lambda k=k: vectors(k))
+        if self._trail["U"] and (final or self.cycles % (self.flush_every * 10) < self.flush_every):
+            for k in POINTS:
+                path = np.stack(self._trail[k])[:: max(1, len(self._trail[k]) // 2000)]
+                strip = rr.LineStrips3D([path], colors=[self.colors[k]], radii=[0.05])
+                self._pending.append(
+                    lambda k=k, strip=strip: self.rec.log(f"/world/trail/{k}", strip, static=True)
+                )
+
+    def _send(self, entity: str, idx: list[rr.TimeColumn], columns: Callable[[], object]) -> None:
+        """Queue one entity's columns (built by `columns` when sent)."""
+        self._pending.append(lambda: self.rec.send_columns(entity, indexes=idx, columns=columns()))
 
     def close(self) -> None:
         self.flush(final=True)
