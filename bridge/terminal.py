@@ -267,7 +267,7 @@ def gated_step(
     platform the vehicles lag their reference by ~0.3 m: tracking the reference would
     never bring the measured range under the gate's) and the link's on the guided link
     (the measured angle in that loop amplifies its limit cycle beyond 5 deg).
-    `in_contact`: A and B already found on the deck in this descent (`flare_cap`)."""
+    `in_contact`: A and B already found on the deck in this descent (`flare_refs`)."""
     cfg = cycle.cfg
     first = not gate.attempts
     if not first:  # the approach is judged at the first entry only

@@ -87,6 +87,25 @@ def test_clock_sync_follows_a_vehicle_clock_that_runs_slow() -> None:
     assert abs(med - vehicle_offset(t_now)) > 0.05
 
 
+def test_the_clock_fit_follows_every_new_answer() -> None:
+    """The fit is kept between answers (the loop asks for it every cycle) and redone for
+    each answer: asked between exchanges, the estimate is the one a fresh ClockSync
+    given the same answers makes, at every step of a drifting clock."""
+    cs = ClockSync(window=16)
+    answers: list[tuple[int, int, int]] = []
+    for k in range(30):
+        t1 = 100.0 + 0.5 * k
+        answers.append(_exchange(t1, 0.3 + 0.01 * t1, 0.002, 0.003))
+        cs.add(*answers[-1])
+        fresh = ClockSync(window=16)
+        for a in answers:
+            fresh.add(*a)
+        for t_ask in (None, round((t1 + 0.2) * NS)):
+            got, want = cs.estimate(t_ask), fresh.estimate(t_ask)
+            assert got == want
+            assert cs.estimate(t_ask) == got  # asked again: the same
+
+
 def _jittered_error(window: int, period_s: float, seed: int, drift: float = 0.0) -> float:
     """|estimate - truth| at the end of 16 s of exchanges every `period_s` over a link
     delaying each way by a uniform 0-100 ms (the sweep's worst jitter)."""
