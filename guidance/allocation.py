@@ -17,7 +17,7 @@ from guidance.xp import ops
 def _unit(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(e, n): the link's unit vector and its left normal (one xi: plain floats, the
     real-time loop's case; a batch: arrays)."""
-    if isinstance(xi, (float, int)) or np.ndim(xi) == 0:
+    if np.ndim(xi) == 0:
         c, s = math.cos(float(xi)), math.sin(float(xi))
         return np.array((c, s)), np.array((-s, c))
     xi = np.asarray(xi, dtype=float)
