@@ -56,9 +56,13 @@ TOUCH_HEIGHT_M = 0.02  # a UAV this close to the deck is on it
 # to DECK_MARGIN_M below the deck until each vehicle's contact is found by its own motion
 # (guidance.gate.ContactWatch). LAND_MPS is under PX4's own landing speed (MPC_LAND_SPEED
 # 0.7 m/s) and SOFT_VERTICAL_MPS is the descent at contact that still counts as soft.
+# PX4 SIH's vertical estimate reads slow near the ground: over the last 3 s before contact
+# it said 0.1-0.15 m/s while SIH's truth descended 0.33-0.40 m/s (0.2 m/s asked), so the
+# landing speed leaves room for that under SOFT_VERTICAL_MPS on the truth (0.2 m/s gave
+# 0.37-0.51 m/s true descents over five flights)
 FLARE_M = 1.0
 DECK_MARGIN_M = 0.6
-LAND_MPS = 0.2
+LAND_MPS = 0.15
 SOFT_VERTICAL_MPS = 0.5
 # In the flare the altitude reference leads the higher vehicle by at most this: PX4
 # flies vz = feed-forward + MPC_Z_P x lead, and without the bound the lag built up at

@@ -411,19 +411,23 @@ class ContactWatch:
     """One vehicle's contact with the deck, from what it measures (beyond the paper).
 
     In contact when it reports itself landed, when it is within `touch_height_m` of the
-    deck as the platform's altitude puts it (0: not judged), or when it has stopped:
-    moving vertically slower than `still_mps` (either way) for `hold_s` while its
-    altitude reference is `push_m` or more below it, within `stop_band_m` of the deck
-    (where the height is known). The last finds a deck higher than the altitudes say; the
+    deck as the platform's altitude puts it (0: not judged), or when it has stopped
+    descending: moving down slower than `still_mps`, or reading a climb, for `hold_s`
+    while its altitude reference is `push_m` or more below it, within `stop_band_m` of
+    the deck (where the height is known). The climb: pressed onto SIH's ground, PX4's
+    vertical estimate wanders 0.3-0.6 m up at ~0.3 m/s and back (measured against SIH's
+    truth), so a rule asking for standing still found one contact only 26 s late and
+    missed one for 30 s. The last finds a deck higher than the altitudes say; the
     deck's height in a vehicle's frame comes through two GNSS altitudes (the platform's
     and the vehicle's EKF origin), and on PX4 SIH the origin's altitude alone was 0.41 m
     off. A deck lower than they say is met after the contact at its altitude: the
     landing goes on at the landing speed until the vehicle has stopped (the caller
     watches that with a second watch, `touch_height_m` 0).
     Its vertical speed at contact is the fastest descent over the `window_s` before it
-    stopped. The band and "either way": after a go-around a vehicle climbing back that
-    is sent down again passes through zero vertical speed metres above the deck, which
-    the emulator's rigid pair once read as contact 5.1 m up."""
+    last descended (a climb read before the push counted is not the contact's speed).
+    The band: after a go-around a vehicle climbing back that is sent down again passes
+    through zero vertical speed metres above the deck, which the emulator's rigid pair
+    once read as contact 5.1 m up."""
 
     touch_height_m: float = 0.02
     push_m: float = 0.04  # under the flare's lead (bridge.terminal.FLARE_LEAD_M)
@@ -435,6 +439,7 @@ class ContactWatch:
     vz_contact_mps: float = math.nan  # down positive
     how: str = ""
     _still_since: float | None = None
+    _last_down_t: float | None = None  # the last sample moving down at still_mps or more
     _recent: deque[tuple[float, float]] = field(default_factory=deque)
 
     @property
@@ -451,8 +456,10 @@ class ContactWatch:
         self._recent.append((t_s, vz_down_mps))
         while self._recent and self._recent[0][0] < t_s - self.window_s - self.hold_s - 2.0:
             self._recent.popleft()
+        if vz_down_mps >= self.still_mps:
+            self._last_down_t = t_s
         near = not math.isfinite(height_m) or height_m < self.stop_band_m
-        stopped = abs(vz_down_mps) < self.still_mps and push_m >= self.push_m and near
+        stopped = vz_down_mps < self.still_mps and push_m >= self.push_m and near
         if not stopped or self._still_since is None:
             self._still_since = t_s if stopped else None
         how = (
@@ -461,9 +468,9 @@ class ContactWatch:
             else f"within {self.touch_height_m:g} m of the deck's altitude"
             if abs(height_m) < self.touch_height_m
             else (
-                f"stopped {height_m:.2f} m above the deck's altitude"
+                f"stopped descending {height_m:.2f} m above the deck's altitude"
                 if math.isfinite(height_m)
-                else "stopped against the ground"  # the landing's watch: no height judged
+                else "stopped descending against the ground"  # the landing's: no height
             )
             if self._still_since is not None and t_s - self._still_since >= self.hold_s
             else ""
@@ -471,9 +478,10 @@ class ContactWatch:
         if not how:
             return False
         t_ref = self._still_since if self._still_since is not None else t_s  # it stopped
-        vz = [
-            v for t, v in self._recent if t_ref - self.window_s <= t <= t_ref and math.isfinite(v)
-        ]
+        if self._last_down_t is not None:
+            t_ref = min(t_ref, self._last_down_t)
+        finite = [(t, v) for t, v in self._recent if math.isfinite(v)]
+        vz = [v for t, v in finite if t_ref - self.window_s <= t <= t_ref] or [v for _, v in finite]
         self.t_contact_s, self.how = t_s, how
         self.vz_contact_mps = max(vz) if vz else math.nan
         return True

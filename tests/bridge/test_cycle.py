@@ -246,7 +246,7 @@ def test_descent_profile_flares_over_the_deck_and_ends_below_it() -> None:
     assert fast and all(r == 1.0 for r in fast)
     assert slow and all(r == LAND_MPS for r in slow)
     t_slow = sum(1 for d, _ in rates if -FLARE_M < d < DECK_MARGIN_M) * dt
-    assert t_slow == pytest.approx((FLARE_M + DECK_MARGIN_M) / LAND_MPS, abs=0.05)
+    assert t_slow == pytest.approx((FLARE_M + DECK_MARGIN_M) / LAND_MPS, abs=10 * dt)
     d1, v1 = descend(-10.0, 0.0, 1.0, dt)
     assert d1 == pytest.approx(-9.99) and v1 == 1.0
 

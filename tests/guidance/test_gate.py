@@ -240,6 +240,41 @@ def test_contact_from_height_or_landed_and_none_while_flying_down() -> None:
     assert not any(w3.update(k * 0.02, 0.5, 0.0, 0.0, False) for k in range(200))
 
 
+def test_contact_where_the_estimate_reads_a_climb_on_the_ground() -> None:
+    """PX4 SIH, pressed onto its ground: the vertical estimate read 0.1-0.15 m/s down to
+    the contact, then a climb of 0.25-0.33 m/s for 4 s, then a descent of up to 0.3 m/s
+    (the reference following it 0.05 m below). Never still for 0.3 s, so a watch that
+    asked for standing still missed it; the contact is found hold_s into the climb, and
+    the descent at contact is the one before it."""
+    w, dt, t = ContactWatch(touch_height_m=0.0), 0.02, 0.0
+    for _ in range(100):  # in the air: descending, the reference just below
+        t += dt
+        assert not w.update(t, math.nan, 0.12, 0.05, False)
+    t_ground = t
+    trace = [(-0.28, 4.0), (0.3, 4.0)]  # (vz down, seconds): the wander
+    for vz, secs in trace:
+        for _ in range(int(secs / dt)):
+            t += dt
+            if w.update(t, math.nan, vz, 0.05, False):
+                break
+        if w.in_contact:
+            break
+    assert w.in_contact and "stopped descending" in w.how
+    assert w.t_contact_s is not None and w.t_contact_s - t_ground <= w.hold_s + 2 * dt
+    assert w.vz_contact_mps == pytest.approx(0.12)
+    # the reference reaching below only 0.5 s into the climb (a deck higher than it
+    # looks, as flown on SIH): the speed at contact is still the descent before the climb
+    w, t = ContactWatch(), 0.0
+    for _ in range(50):
+        t += dt
+        w.update(t, 0.5, 0.1, 0.05, False)
+    for k in range(100):
+        t += dt
+        if w.update(t, 0.5, -0.25, 0.0 if k < 25 else 0.05, False):
+            break
+    assert w.in_contact and w.vz_contact_mps == pytest.approx(0.1)
+
+
 def test_no_contact_where_a_climbing_vehicle_is_sent_down_again() -> None:
     """After a go-around: climbing at 1.4 m/s 5 m above the deck, the reference turns
     down (attempt 2); the vehicle slows through zero vertical speed and descends. Not
@@ -253,7 +288,7 @@ def test_no_contact_where_a_climbing_vehicle_is_sent_down_again() -> None:
     for _ in range(30):  # stopped 0.4 m above the deck's altitude, pushed down
         t += dt
         w.update(t, 0.4, 0.0, 0.05, False)
-    assert w.in_contact and "stopped 0.40 m" in w.how
+    assert w.in_contact and "stopped descending 0.40 m" in w.how
 
 
 def test_smoother_keeps_estimate_noise_from_abandoning_a_descent() -> None:
