@@ -78,6 +78,7 @@ from bridge.terminal import (
     delivery_text,
     gated_step,
     judge_delivery,
+    landing_reason,
     press_target,
 )
 from guidance.controller import Guidance
@@ -471,7 +472,7 @@ class Mission:
             self._fly()
             delivered = bool(self.gate.get("delivered"))
             td = self.touchdown
-            reason = "mission complete" if td is None or td["soft"] else str(td["reason"])
+            reason = landing_reason(td)
         except GateHold as exc:
             reason = str(exc)
             self._hold(reason, fault=False, condition="gate_gave_up")
@@ -1150,12 +1151,31 @@ class Mission:
         for k, v in (("v_rel_mps", gs.v_rel), ("range_m", gs.r), ("link_err_deg", gs.link_err_deg)):
             self.terminal_hist.setdefault(k, []).append(abs(v))
         self._notes()
-        self._send_pair(*out_t.setpoints)
+        self._send_pair(*self._held_on_deck(out_t.setpoints, m.pp))
         out_t.drawn.scalars["horizon_s"] = max(
             self.horizons.get("A", 0.0), self.horizons.get("B", 0.0)
         )
         self._draw(t, out_t.drawn)
         self._check_contact(t, float(m.pp[2]))
+
+    def _held_on_deck(self, setpoints: tuple[Any, Any], pp: np.ndarray) -> tuple[Any, Any]:
+        """On a stationary deck a vehicle already on it is held where it touched, at its own
+        flare reference, instead of the formation's place for it: on PX4 SIH a vehicle
+        standing on the ground under the formation's reference slid 1.2 m while the other
+        came down, and the true link came 0.86 m off L. Over a moving deck the formation's
+        reference, which moves with the deck, is kept."""
+        if self.case.kind != "stationary" or not self._touched_at:
+            return setpoints
+        assert self.frame is not None
+        out = list(setpoints)
+        for i, link in enumerate((self.a, self.b)):
+            if link.name in self._touched_at:
+                target = on_deck_position(
+                    self._touched_at[link.name], self._deck_at_touch[link.name], pp
+                )
+                target[2] = self._downs[link.name]
+                out[i] = sp.position(self.frame, link.origin, self._veh(link, target), LAND_MPS)
+        return out[0], out[1]
 
     def _check_contact(self, t: float, deck: float) -> None:
         """Contact with the deck, vehicle by vehicle (guidance.gate.ContactWatch, on the
@@ -1176,7 +1196,7 @@ class Mission:
             was = w.in_contact
             w.update(
                 t, deck - float(p[2]), float(v[2]), self._downs[link.name] - float(p[2]),
-                link.landed_state == ON_GROUND,
+                link.landed_state == ON_GROUND, float(p[2]),
             )  # fmt: skip
             if w.in_contact and not was:
                 self._touched_at[link.name] = np.array(p, dtype=float)
@@ -1246,8 +1266,9 @@ class Mission:
             w = self._settled.setdefault(link.name, ContactWatch(touch_height_m=0.0))
             z_ref = self._land_ref.get(link.name, float(touched[2]))
             if not w.update(
-                t, math.nan, float(v[2]), z_ref - float(p[2]), link.landed_state == ON_GROUND
-            ):
+                t, math.nan, float(v[2]), z_ref - float(p[2]), link.landed_state == ON_GROUND,
+                float(p[2]),
+            ):  # fmt: skip
                 z_ref = min(
                     float(touched[2]) + DECK_MARGIN_M,
                     z_ref + LAND_MPS * self._cycle_dt,

@@ -344,3 +344,17 @@ def contact(
         "reason": td.reason,
         "attempt": attempt,
     }
+
+
+def landing_reason(td: dict[str, Any] | None) -> str:
+    """The mission's reason once landed (`contact`'s touchdown): complete only for a soft
+    touchdown within the range tolerance; a hard one, or one off the deck's centre, says
+    what it was."""
+    if td is None or (td["soft"] and td["on_deck"]):
+        return "mission complete"
+    if not td["soft"]:
+        return str(td["reason"])
+    return (
+        f"landed off the deck's centre: range {td['range_m']:.3f} m at touchdown "
+        f"(tolerance {TOUCHDOWN_TOL_M:g} m)"
+    )

@@ -425,6 +425,10 @@ class ContactWatch:
     watches that with a second watch, `touch_height_m` 0).
     Its vertical speed at contact is the fastest descent over the `window_s` before it
     last descended (a climb read before the push counted is not the contact's speed).
+    Or, where its altitude is given, when it has crept: less than `creep_m` down over
+    `creep_s`, pushed all along. On SIH's ground PX4's estimate also read a descent of
+    0.1-0.26 m/s for 10 s while its altitude stood within 0.2 m, so no speed rule fired;
+    its descent at contact is then the one before that window.
     The band: after a go-around a vehicle climbing back that is sent down again passes
     through zero vertical speed metres above the deck, which the emulator's rigid pair
     once read as contact 5.1 m up."""
@@ -435,56 +439,82 @@ class ContactWatch:
     hold_s: float = 0.3
     window_s: float = 0.5
     stop_band_m: float = 1.0  # the flare (bridge.terminal.FLARE_M): a deck 0.41 m off is in it
+    # creeping: less than creep_m down in creep_s, pushed all along; in the flare on PX4 SIH
+    # the estimate made at least 0.159 m per 1.5 s (four descents; the truth 0.4-0.5 m)
+    creep_s: float = 1.5
+    creep_m: float = 0.05
     t_contact_s: float | None = None
     vz_contact_mps: float = math.nan  # down positive
     how: str = ""
     _still_since: float | None = None
     _last_down_t: float | None = None  # the last sample moving down at still_mps or more
     _recent: deque[tuple[float, float]] = field(default_factory=deque)
+    _downs: deque[tuple[float, float]] = field(default_factory=deque)  # (t, down) pushed
 
     @property
     def in_contact(self) -> bool:
         return self.t_contact_s is not None
 
     def update(
-        self, t_s: float, height_m: float, vz_down_mps: float, push_m: float, landed: bool
-    ) -> bool:
+        self, t_s: float, height_m: float, vz_down_mps: float, push_m: float, landed: bool,
+        down_m: float = math.nan,
+    ) -> bool:  # fmt: skip
         """One sample (height above the deck, vertical speed down positive, how far the
-        altitude reference is below the vehicle); True once in contact (it stays so)."""
+        altitude reference is below the vehicle, the vehicle's altitude NED down where
+        known); True once in contact (it stays so)."""
         if self.in_contact:
             return True
+        keep = self.window_s + max(self.hold_s, self.creep_s) + 2.0
         self._recent.append((t_s, vz_down_mps))
-        while self._recent and self._recent[0][0] < t_s - self.window_s - self.hold_s - 2.0:
+        while self._recent and self._recent[0][0] < t_s - keep:
             self._recent.popleft()
         if vz_down_mps >= self.still_mps:
             self._last_down_t = t_s
         near = not math.isfinite(height_m) or height_m < self.stop_band_m
-        stopped = vz_down_mps < self.still_mps and push_m >= self.push_m and near
+        pushed = push_m >= self.push_m and near
+        stopped = vz_down_mps < self.still_mps and pushed
         if not stopped or self._still_since is None:
             self._still_since = t_s if stopped else None
-        how = (
-            "reported landed"
-            if landed
-            else f"within {self.touch_height_m:g} m of the deck's altitude"
-            if abs(height_m) < self.touch_height_m
-            else (
-                f"stopped descending {height_m:.2f} m above the deck's altitude"
-                if math.isfinite(height_m)
-                else "stopped descending against the ground"  # the landing's: no height
-            )
-            if self._still_since is not None and t_s - self._still_since >= self.hold_s
-            else ""
+        crept = self._crept(t_s, down_m, pushed)
+        where = (
+            f"{height_m:.2f} m above the deck's altitude"
+            if math.isfinite(height_m)
+            else "against the ground"  # the landing's watch: no height judged
         )
+        how, t_ref, creeping = "", t_s, False  # t_ref: when it stopped
+        if landed:
+            how = "reported landed"
+        elif abs(height_m) < self.touch_height_m:
+            how = f"within {self.touch_height_m:g} m of the deck's altitude"
+        elif self._still_since is not None and t_s - self._still_since >= self.hold_s:
+            how, t_ref = f"stopped descending {where}", self._still_since
+        elif crept is not None:
+            how = f"{crept:.3f} m down in {self.creep_s:g} s while pushed, {where}"
+            t_ref, creeping = t_s - self.creep_s, True  # it stopped making way then
         if not how:
             return False
-        t_ref = self._still_since if self._still_since is not None else t_s  # it stopped
-        if self._last_down_t is not None:
+        if not creeping and self._last_down_t is not None:
             t_ref = min(t_ref, self._last_down_t)
         finite = [(t, v) for t, v in self._recent if math.isfinite(v)]
         vz = [v for t, v in finite if t_ref - self.window_s <= t <= t_ref] or [v for _, v in finite]
         self.t_contact_s, self.how = t_s, how
         self.vz_contact_mps = max(vz) if vz else math.nan
         return True
+
+    def _crept(self, t_s: float, down_m: float, pushed: bool) -> float | None:
+        """How far down the vehicle went over the last `creep_s`, pushed all along, when
+        that is under `creep_m`; else None (not known, not pushed, or making way)."""
+        if not (pushed and math.isfinite(down_m)):
+            self._downs.clear()
+            return None
+        self._downs.append((t_s, down_m))
+        while len(self._downs) > 1 and self._downs[1][0] <= t_s - self.creep_s:
+            self._downs.popleft()
+        t0, d0 = self._downs[0]
+        if t_s - t0 < self.creep_s:
+            return None
+        made = down_m - d0
+        return made if made < self.creep_m else None
 
 
 def on_deck_position(

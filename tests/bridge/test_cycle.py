@@ -28,8 +28,10 @@ from bridge.terminal import (
     flare_refs,
     judge_delivery,
     judge_touchdown,
+    landing_reason,
     terminal_step,
 )
+from bridge.terminal import contact as touchdown_at
 from guidance.allocation import uav_positions, uav_velocities
 from guidance.formation import link_angle, link_rate
 from guidance.gate import ContactWatch
@@ -335,3 +337,27 @@ def test_state_machine_takes_only_table_transitions_and_logs_the_condition() -> 
     for s in (st.CONNECT, st.PREFLIGHT, st.ARM, st.TAKEOFF, st.GUIDANCE, st.TERMINAL, st.LAND):
         assert "safety_trigger" in st.ALLOWED[(s, st.HOLD)]  # every state can be held
     assert (st.DONE, st.HOLD) not in st.ALLOWED
+
+
+def test_a_landing_is_complete_only_soft_and_on_the_deck() -> None:
+    """The mission's reason from the touchdown judged at contact: soft within the range
+    tolerance -> complete; soft but 0.7 m off the deck's centre (a CI flight on PX4 SIH
+    was reported complete so) -> says so; a fast descent -> the hard-landing reason."""
+    case = case_of(STATIONARY, "thetaL-90")
+    sig, L = case.link.sigma, case.link.L
+    deck = np.array([5.0, 3.0, 0.0])
+
+    def at(range_m: float) -> Formation:
+        pu = deck + np.array([range_m, 0.0, 0.0])
+        pa, pb = uav_positions(pu[:2], case.link.xi_d, L, sig)
+        z = np.zeros(3)
+        return Formation.measured(Measured(np.r_[pa, 0.0], z, np.r_[pb, 0.0], z, deck, z, z), sig)
+
+    def reason(range_m: float, v_down: float) -> str:
+        f = at(range_m)
+        return landing_reason(touchdown_at(case, f, f, 0.0, (0.0, 0.0), v_down, 1, 10.0))
+
+    assert reason(0.5 * TOUCHDOWN_TOL_M, 0.2) == "mission complete"
+    off = reason(0.7, 0.2)
+    assert off.startswith("landed off the deck's centre") and "0.700 m" in off, off
+    assert reason(0.5 * TOUCHDOWN_TOL_M, 2 * SOFT_VERTICAL_MPS).startswith("hard touchdown")

@@ -275,6 +275,33 @@ def test_contact_where_the_estimate_reads_a_climb_on_the_ground() -> None:
     assert w.in_contact and w.vz_contact_mps == pytest.approx(0.1)
 
 
+def test_contact_where_the_estimate_creeps_on_the_ground_reading_a_descent() -> None:
+    """PX4 SIH, standing on its ground: the estimate read a descent of 0.1-0.26 m/s for
+    10 s while its altitude wandered within 0.2 m, so neither speed rule fired. Found
+    once it has made less than creep_m down over creep_s, pushed all along; in the
+    flare, making the least way PX4 SIH's estimate made in four descents (0.159 m per
+    1.5 s), it is not contact however long, nor without its altitude."""
+    dt = 0.02
+    w, t, z = ContactWatch(), 0.0, -1.0  # flying down at 0.106 m/s (0.159 m / 1.5 s)
+    for _ in range(500):
+        t, z = t + dt, z + 0.106 * dt
+        assert not w.update(t, 0.5, 0.08, 0.05, False, z)
+    t_ground, z_ground = t, z
+    rng = np.random.default_rng(3)
+    for _ in range(500):  # on the ground: vz reads 0.1-0.26 down, altitude within 0.1 m
+        t += dt
+        if w.update(t, 0.4, float(rng.uniform(0.1, 0.26)), 0.05, False,
+                    z_ground + float(rng.uniform(-0.02, 0.02))):  # fmt: skip
+            break
+    assert w.in_contact and "m down in 1.5 s while pushed" in w.how, w.how
+    assert w.t_contact_s is not None and w.t_contact_s - t_ground <= w.creep_s + 3 * dt
+    assert w.vz_contact_mps == pytest.approx(0.08)  # the descent before it stopped
+    w2, t = ContactWatch(), 0.0  # the same, altitude not given: not contact
+    assert not any(w2.update(t + k * dt, 0.4, 0.15, 0.05, False) for k in range(500))
+    w3, t = ContactWatch(), 0.0  # not pushed (hovering at its reference): not contact
+    assert not any(w3.update(t + k * dt, 0.4, 0.15, 0.0, False, -1.0) for k in range(500))
+
+
 def test_no_contact_where_a_climbing_vehicle_is_sent_down_again() -> None:
     """After a go-around: climbing at 1.4 m/s 5 m above the deck, the reference turns
     down (attempt 2); the vehicle slows through zero vertical speed and descends. Not

@@ -11,7 +11,9 @@ platform's published state, and `judge` computes, from ground truth only:
 - link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
   true track of U while the range runs 3..0.15 m, guidance.gate.ApproachWindow, with
   approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
-  velocity relative to the platform's heading over the last second before delivery).
+  velocity relative to the platform's heading over the last second before the gate
+  cleared the descent, and approach_rel_speed_mps |v_U - v_P| there; the same at the
+  guidance's terminal radius as *_at_terminal_*).
 """
 
 from __future__ import annotations
@@ -238,13 +240,17 @@ def judge(f: Flight) -> dict[str, float]:
             if judged is not None:
                 out["approach_angle_err_deg"] = judged[0]
         else:
-            mm = (t > t_del - 1.0) & (t <= t_del)
-            vp = np.mean(P[mm, 2:4], axis=0)
-            vu = np.mean(U[mm, 2:4], axis=0)
-            out["approach_angle_err_deg"] = _wrap_deg(
-                math.degrees(math.atan2(vu[1], vu[0]) - math.atan2(vp[1], vp[0]))
-            )
-            out["approach_rel_speed_mps"] = float(np.hypot(*(vu - vp)))
+            # the delivery over a moving platform is the gate's clearance (the first attempt
+            # cleared to descend; with `--end hold` the mission holds there), which comes
+            # after the guidance's range reached the terminal radius (t_del); both reported
+            for key, t_at in (("", t_of(": descending") or t_del), ("_at_terminal", t_del)):
+                mm = (t > t_at - 1.0) & (t <= t_at)
+                vp = np.mean(P[mm, 2:4], axis=0)
+                vu = np.mean(U[mm, 2:4], axis=0)
+                out[f"approach_angle_err{key}_deg"] = _wrap_deg(
+                    math.degrees(math.atan2(vu[1], vu[0]) - math.atan2(vp[1], vp[0]))
+                )
+                out[f"approach_rel_speed{key}_mps"] = float(np.hypot(*(vu - vp)))
     # each vehicle's true descent onto the ground (SIH's deck): the fastest over the 0.5 s
     # before its first true contact after engagement
     for name, i in (("A", 0), ("B", 1)):

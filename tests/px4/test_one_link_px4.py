@@ -26,6 +26,7 @@ from tandem_cli.procs import free_port
 
 HOLD_MAIN = 4  # PX4 AUTO main mode (Hold is AUTO.LOITER)
 RADIO_BYTES_PER_S = 5760.0  # 57,600 baud, 8N1
+PX4_DEFAULT_LPN_HZ = 30.0  # LOCAL_POSITION_NED on PX4's offboard link until asked for more
 
 
 @pytest.mark.parametrize(("streams", "setpoint_rate"), [("all", None), ("minimal", 20.0)])
@@ -119,7 +120,11 @@ def test_two_px4_through_one_link(
     lpn = traffic["received"]["by_type"]["LOCAL_POSITION_NED"]["frames_per_s"]
     spt = traffic["sent"]["by_type"]["SET_POSITION_TARGET_LOCAL_NED"]["frames_per_s"]
     rate = setpoint_rate or cfg.rate_hz
-    assert 1.6 * rate < lpn < 2.4 * rate, lpn  # PX4 streams what was asked, per vehicle
+    # PX4 streams what was asked, per vehicle: at 20 Hz within 20 %; at 100 Hz well above
+    # PX4's default 30 Hz (the request took effect) and never above it, since a loaded
+    # machine keeps neither PX4 nor the socket at 100 Hz (129/s for two in a CI run)
+    low = 1.6 * rate if setpoint_rate else 1.5 * 2 * PX4_DEFAULT_LPN_HZ
+    assert low < lpn < 2.4 * rate, lpn
     # the bridge keeps 2 x 20 Hz on any machine; 2 x 100 Hz only when it gets the CPU
     assert (1.6 * rate < spt < 2.2 * rate) if setpoint_rate else spt > 0.2 * rate, spt
     if streams == "minimal":
