@@ -414,21 +414,22 @@ class ContactWatch:
     deck as the platform's altitude puts it (0: not judged), or when it has stopped
     descending: moving down slower than `still_mps`, or reading a climb, for `hold_s`
     while its altitude reference is `push_m` or more below it, within `stop_band_m` of
-    the deck (where the height is known). The climb: pressed onto SIH's ground, PX4's
-    vertical estimate wanders 0.3-0.6 m up at ~0.3 m/s and back (measured against SIH's
-    truth), so a rule asking for standing still found one contact only 26 s late and
-    missed one for 30 s. The last finds a deck higher than the altitudes say; the
+    the deck (where the height is known). That finds a deck higher than the altitudes
+    say, and counts a climb because, pressed onto SIH's ground, PX4's vertical estimate
+    wanders 0.3-0.6 m up at ~0.3 m/s and back (measured against SIH's truth): a rule
+    asking for standing still found one contact 26 s late and missed one for 30 s. The
     deck's height in a vehicle's frame comes through two GNSS altitudes (the platform's
     and the vehicle's EKF origin), and on PX4 SIH the origin's altitude alone was 0.41 m
     off. A deck lower than they say is met after the contact at its altitude: the
     landing goes on at the landing speed until the vehicle has stopped (the caller
     watches that with a second watch, `touch_height_m` 0).
+    Also in contact, where its altitude is given, when it has crept: less than `creep_m`
+    down over `creep_s`, pushed all along. On SIH's ground PX4's estimate also read a
+    descent of 0.1-0.26 m/s for 10 s while its altitude stood within 0.2 m, so no speed
+    rule fired.
     Its vertical speed at contact is the fastest descent over the `window_s` before it
-    last descended (a climb read before the push counted is not the contact's speed).
-    Or, where its altitude is given, when it has crept: less than `creep_m` down over
-    `creep_s`, pushed all along. On SIH's ground PX4's estimate also read a descent of
-    0.1-0.26 m/s for 10 s while its altitude stood within 0.2 m, so no speed rule fired;
-    its descent at contact is then the one before that window.
+    last descended (a climb read before the push counted is not the contact's speed),
+    or, when it crept, before the creeping window.
     The band: after a go-around a vehicle climbing back that is sent down again passes
     through zero vertical speed metres above the deck, which the emulator's rigid pair
     once read as contact 5.1 m up."""
