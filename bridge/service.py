@@ -75,6 +75,7 @@ from bridge.terminal import (
     FLARE_LEAD_M,
     LAND_MPS,
     contact,
+    deck_hold_target,
     delivery_text,
     gated_step,
     judge_delivery,
@@ -1170,10 +1171,10 @@ class Mission:
         out = list(setpoints)
         for i, link in enumerate((self.a, self.b)):
             if link.name in self._touched_at:
-                target = on_deck_position(
-                    self._touched_at[link.name], self._deck_at_touch[link.name], pp
-                )
-                target[2] = self._downs[link.name]
+                target = deck_hold_target(
+                    self._touched_at[link.name], self._deck_at_touch[link.name], pp,
+                    self._downs[link.name],
+                )  # fmt: skip
                 out[i] = sp.position(self.frame, link.origin, self._veh(link, target), LAND_MPS)
         return out[0], out[1]
 

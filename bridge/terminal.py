@@ -41,6 +41,7 @@ from guidance.gate import (
     GateState,
     TerminalGate,
     evaluate,
+    on_deck_position,
 )
 from guidance.gate import judge_touchdown as judge_contact
 from guidance.reference import FormationReference, terminal_command
@@ -161,6 +162,17 @@ def flare_refs(
         down_ref = min(down_ref, max(free) + FLARE_LEAD_M)
     lead_a, lead_b = (d + FLARE_LEAD_M for d in downs)
     return down_ref, (min(down_ref, lead_a), min(down_ref, lead_b))
+
+
+def deck_hold_target(
+    touched: np.ndarray, deck_at_touch: np.ndarray, deck_now: np.ndarray, down: float
+) -> np.ndarray:
+    """Where a vehicle already on the deck is held while the other comes down (NED): where
+    it touched, carried with the deck (guidance.gate.on_deck_position), at its own flare
+    reference `down`."""
+    target = on_deck_position(touched, deck_at_touch, deck_now)
+    target[2] = down
+    return target
 
 
 def press_target(p_contact_ned: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from bridge.terminal import (
     SOFT_VERTICAL_MPS,
     TOUCH_HEIGHT_M,
     TOUCHDOWN_TOL_M,
+    deck_hold_target,
     descend,
     flare_refs,
     judge_delivery,
@@ -361,3 +362,14 @@ def test_a_landing_is_complete_only_soft_and_on_the_deck() -> None:
     off = reason(0.7, 0.2)
     assert off.startswith("landed off the deck's centre") and "0.700 m" in off, off
     assert reason(0.5 * TOUCHDOWN_TOL_M, 2 * SOFT_VERTICAL_MPS).startswith("hard touchdown")
+
+
+def test_a_vehicle_on_the_deck_is_held_where_it_touched() -> None:
+    """Held at its touch point, carried horizontally with the deck, at its own flare
+    reference: on a deck that has not moved, exactly where it touched."""
+    touched, deck0 = np.array([1.0, 2.0, -0.4]), np.array([0.0, 0.0, -0.4])
+    still = deck_hold_target(touched, deck0, deck0, -0.35)
+    assert still == pytest.approx([1.0, 2.0, -0.35])
+    moved = deck_hold_target(touched, deck0, deck0 + np.array([3.0, -1.0, 0.2]), -0.3)
+    assert moved == pytest.approx([4.0, 1.0, -0.3])
+    assert touched == pytest.approx([1.0, 2.0, -0.4])  # the touch point is not changed
