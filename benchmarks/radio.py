@@ -33,8 +33,9 @@ from pathlib import Path
 from typing import Any
 
 from bridge.links import SharedLink, TrafficSnapshot
-from bridge.platform import PlatformFeed, SimClock, open_session
+from bridge.platform import PlatformFeed, SimClock
 from bridge.service import Mission
+from mavwire.zenoh_session import open_session
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from sim_autopilot.platform_sim import PlatformPublisher, Profile
 from sim_autopilot.scenario import config_from_case

@@ -26,7 +26,9 @@ from dataclasses import replace
 from typing import Any
 
 from guidance.argv import lat_lon_alt
+from mavwire.platform_record import DEFAULT_KEY as PLATFORM_KEY
 from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
+from sim_autopilot.deck import DECK_RADIUS_M
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
 from sim_autopilot.params import RESPONSES
 
@@ -105,6 +107,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="refuse unsigned, wrongly signed and replayed frames (PX4's exceptions apart)",
     )
+    p.add_argument(
+        "--deck-listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="a moving deck: listen here (e.g. tcp/127.0.0.1:7448) for the platform's "
+        "Zenoh messages; a vehicle standing on the deck is carried with it",
+    )
+    p.add_argument("--deck-key", default=PLATFORM_KEY, help="the platform's Zenoh key")
+    p.add_argument(
+        "--deck-radius", type=float, default=DECK_RADIUS_M, help="the deck's footprint [m]"
+    )
 
 
 def build_config(args: argparse.Namespace) -> EmulatorConfig:
@@ -136,6 +150,9 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         raise ValueError(f"--altitude: must be finite and > 0 (got {args.altitude})")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration: must be finite and > 0 (got {args.duration})")
+    deck_radius = getattr(args, "deck_radius", DECK_RADIUS_M)
+    if not (math.isfinite(deck_radius) and deck_radius > 0.0):
+        raise ValueError(f"--deck-radius: must be finite and > 0 (got {deck_radius})")
     origins: dict[int, Origin] = {}
     for item in args.vehicle_origin:
         who, _, text = item.partition(":")
@@ -214,6 +231,11 @@ def _signing_mode(cfg: EmulatorConfig) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Start the emulator and serve until SIGINT/SIGTERM or --duration."""
+    import zenoh
+
+    from mavwire.zenoh_session import open_session
+    from sim_autopilot.deck import Deck
+    from sim_autopilot.deck_feed import subscribe_deck
     from sim_autopilot.emulator import Emulator
 
     try:
@@ -221,11 +243,20 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"tandem emulate: {exc}", file=sys.stderr)
         return 2
-    emu = Emulator(cfg, log_path=args.log)
+    deck = Deck(args.deck_radius) if args.deck_listen else None
+    emu = Emulator(cfg, log_path=args.log, deck=deck)
+    session, deck_sub = None, None
     try:
+        if deck is not None:
+            session = open_session(args.deck_listen, [])
+            deck_sub = subscribe_deck(
+                session, deck, cfg.origin, lambda: emu.t_us * 1e-6, args.deck_key
+            )
         emu.start()
-    except OSError as exc:
-        print(f"tandem emulate: cannot bind: {exc}", file=sys.stderr)
+    except (OSError, ValueError, zenoh.ZError) as exc:
+        print(f"tandem emulate: cannot start: {exc}", file=sys.stderr)
+        if session is not None:
+            session.close()
         return 1
     ready: dict[str, Any] = {
         "ports": emu.ports,
@@ -255,6 +286,9 @@ def run(args: argparse.Namespace) -> int:
     wall = time.monotonic() - t0
     cpu = time.process_time() - cpu0
     emu.stop()
+    if session is not None:
+        del deck_sub
+        session.close()
     sent = [sum(emu.stats(i)["sent"].values()) for i in range(len(emu.nodes))]
     summary = {
         "wall_s": round(wall, 3),

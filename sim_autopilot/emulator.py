@@ -20,6 +20,7 @@ from mavwire.signing import LinkSigning, SigningPolicy
 from sim_autopilot.clock import StepClock
 from sim_autopilot.commander import OFFBOARD
 from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig
+from sim_autopilot.deck import Deck
 from sim_autopilot.endpoint import Endpoint
 from sim_autopilot.node import Node
 from sim_autopilot.setpoint import Setpoint
@@ -54,8 +55,13 @@ class Emulator:
     """N emulated PX4 vehicles in one world. Thread-safe public methods; see the package
     docstring for the API, fault injection and the lockstep handshake."""
 
-    def __init__(self, config: EmulatorConfig, log_path: str | None = None) -> None:
+    def __init__(
+        self, config: EmulatorConfig, log_path: str | None = None, deck: Deck | None = None
+    ) -> None:
+        """deck: the moving landing deck that carries a vehicle standing on it
+        (`sim_autopilot.deck`); None: the ground stands still everywhere, as SIH's."""
         self.config = config
+        self.deck = deck
         cfg = config
         starts = [Start(tuple(v.start_ned), tuple(v.start_vel_ned)) for v in cfg.vehicles]
         self.world = World(
@@ -231,11 +237,16 @@ class Emulator:
                 thrust.append(None)
             else:
                 thrust.append(node.vehicle.actuate(p, v, targets, dt, self.world.grounded[i]))
+        ground_vel = None
+        if self.deck is not None:
+            t_s = self.t_us * 1e-6
+            ground_vel = [self.deck.ground_velocity(p[0], p[1], t_s) for p in self.world.p]
         self.world.step(
             dt,
             thrust,
             [node.params["SIM_KDV"] for node in self.nodes],
             [node.disturbance for node in self.nodes],
+            ground_vel,
         )
         self.t_us += cfg.dt_us
         self.steps += 1

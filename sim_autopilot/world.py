@@ -120,8 +120,13 @@ class World:
         thrust: list[Vec | None],
         drag: list[float],
         disturbance: list[Vec],
+        ground_vel: list[tuple[float, float]] | None = None,
     ) -> None:
-        """Advance dt with the given per-vehicle thrust accelerations held constant."""
+        """Advance dt with the given per-vehicle thrust accelerations held constant.
+
+        ground_vel: the horizontal velocity of the ground under each vehicle (a moving
+        deck, `sim_autopilot.deck`); a vehicle standing on the ground moves with it.
+        None: the ground stands still everywhere."""
         net = []
         for i in range(self.n):
             a = thrust[i] if thrust[i] is not None else [0.0, 0.0, G]
@@ -129,13 +134,14 @@ class World:
             d = disturbance[i]
             v = self.v[i]
             net.append([a[j] - k * v[j] + d[j] for j in range(3)])
+        gv = ground_vel if ground_vel is not None else [(0.0, 0.0)] * self.n
         if self.coupling == "rigid":
-            self._step_rigid(dt, net)
+            self._step_rigid(dt, net, gv)
         else:
-            self._step_free(dt, net)
+            self._step_free(dt, net, gv)
         self.t_step += 1
 
-    def _step_free(self, dt: float, net: list[Vec]) -> None:
+    def _step_free(self, dt: float, net: list[Vec], gv: list[tuple[float, float]]) -> None:
         for i in range(self.n):
             a, p, v = net[i], self.p[i], self.v[i]
             self.forces[i] = [self.mass[i] * x for x in a]
@@ -143,10 +149,11 @@ class World:
             newp = [p[j] + v[j] * dt + 0.5 * a[j] * dt * dt for j in range(3)]
             newv = [v[j] + a[j] * dt for j in range(3)]
             if newp[2] >= self.ground_z:
-                if was_grounded:
-                    newp[0], newp[1] = p[0], p[1]
+                g = gv[i]
+                if was_grounded:  # standing: carried by the ground (a deck) or still
+                    newp[0], newp[1] = p[0] + g[0] * dt, p[1] + g[1] * dt
                 newp[2] = self.ground_z
-                newv = [0.0, 0.0, 0.0]
+                newv = [g[0], g[1], 0.0]
                 self.grounded[i] = True
                 self.acc[i] = [0.0, 0.0, 0.0]
             else:
@@ -154,7 +161,7 @@ class World:
                 self.acc[i] = list(a)
             self.p[i], self.v[i] = newp, newv
 
-    def _step_rigid(self, dt: float, net: list[Vec]) -> None:
+    def _step_rigid(self, dt: float, net: list[Vec], gv: list[tuple[float, float]]) -> None:
         e = (math.cos(self.phi), math.sin(self.phi))
         FA = [self.M_A * x for x in net[0]]
         FB = [self.M_B * x for x in net[1]]
@@ -167,11 +174,16 @@ class World:
         was_grounded = self.grounded[0]
         z = self.z + self.vz * dt + 0.5 * az * dt * dt
         if z >= self.ground_z:
+            # standing: the body goes with the ground under its two points (a deck), the
+            # mean of the two where only one stands on it, without turning
+            g = [0.5 * (gv[0][k] + gv[1][k]) for k in range(2)]
             if not was_grounded:
                 self.c = [self.c[k] + self.vc[k] * dt + 0.5 * ac[k] * dt * dt for k in range(2)]
                 self.phi += self.omega * dt + 0.5 * alpha * dt * dt
+            else:
+                self.c = [self.c[k] + g[k] * dt for k in range(2)]
             self.z, self.vz = self.ground_z, 0.0
-            self.vc, self.omega = [0.0, 0.0], 0.0
+            self.vc, self.omega = g, 0.0
             ac, alpha, az = [0.0, 0.0], 0.0, 0.0
         else:
             self.c = [self.c[k] + self.vc[k] * dt + 0.5 * ac[k] * dt * dt for k in range(2)]

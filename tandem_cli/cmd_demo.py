@@ -116,7 +116,9 @@ def fly_emulated(
         emulator_extra = (*emulator_extra, "--signing-key", args.signing_key, "--require-signing")
     one_link = bool(getattr(args, "one_link", False))
     sysids = sysids_from_args(args, one_link)
-    pa, pb, zp = free_port(), free_port(), free_port(__import__("socket").SOCK_STREAM)
+    tcp = __import__("socket").SOCK_STREAM
+    pa, pb, zp, zd = free_port(), free_port(), free_port(tcp), free_port(tcp)
+    deck = f"tcp/127.0.0.1:{zd}"  # the emulator's deck hears the platform here
     # bind our sockets first: the emulator's first heartbeat must find them
     links = open_links(
         f"udpin:127.0.0.1:{pa}",
@@ -131,7 +133,9 @@ def fly_emulated(
     coupling = getattr(args, "coupling", None) or "rigid"
     helpers = []
     try:
-        helpers.append(start_platform(zp, scenario, case_name, clock=lockstep))
+        helpers.append(
+            start_platform(zp, scenario, case_name, clock=lockstep, extra=("--connect", deck))
+        )
         helpers.append(
             start_emulator(
                 scenario,
@@ -145,6 +149,7 @@ def fly_emulated(
                 params=params,
                 extra=emulator_extra,
                 one_link=one_link,
+                deck_listen=deck,
             )
         )
         return fly(

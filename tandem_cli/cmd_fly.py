@@ -35,11 +35,12 @@ import zenoh
 from bridge.links import AutopilotLink, SharedLink
 from bridge.mission_config import POSITION_LOOPS
 from bridge.outputs import OutputExistsError, run_dir
-from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock, check_endpoints, open_session
+from bridge.platform import DEFAULT_KEY, PlatformFeed, SimClock
 from bridge.recorder import Recorder
 from bridge.service import Mission, MissionConfig, Outcome
 from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.scenarios import Case, ScenarioError, load_scenario
+from mavwire.zenoh_session import check_endpoints, open_session
 
 DEFAULT_SCENARIO = "scenarios/paper-stationary.toml"
 RADIO_RATE_HZ = 20.0  # setpoints and LOCAL_POSITION_NED per vehicle on a radio

@@ -19,10 +19,11 @@ import threading
 from typing import Any
 
 from bridge.frames import Geodetic
-from bridge.platform import CLOCK_KEY, DEFAULT_KEY, open_session
+from bridge.platform import CLOCK_KEY, DEFAULT_KEY
 from bridge.zenoh_file import add_zenoh_config_arguments, zenoh_config_from_args
 from guidance.argv import lat_lon_alt
 from guidance.scenarios import ScenarioError, load_scenario
+from mavwire.zenoh_session import open_session
 from sim_autopilot.platform_sim import (
     DEFAULT_ORIGIN,
     FAULTS,

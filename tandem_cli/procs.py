@@ -93,9 +93,11 @@ def start_emulator(
     extra: Sequence[str] = (),
     timeout: float = 20.0,
     one_link: bool = False,
+    deck_listen: str | None = None,
 ) -> Helper:
     """`python -m sim_autopilot` for a scenario case; sends to 127.0.0.1:targets (with
-    `one_link`: both vehicles on one port, sending to targets[0])."""
+    `one_link`: both vehicles on one port, sending to targets[0]); `deck_listen`: a Zenoh
+    endpoint the platform connects to, so the deck carries a vehicle standing on it."""
     argv = [
         "-m",
         "sim_autopilot",
@@ -118,6 +120,8 @@ def start_emulator(
         argv += ["--one-link", f"0,{targets[0]}"]
     if lockstep:
         argv.append("--lockstep")
+    if deck_listen is not None:
+        argv += ["--deck-listen", deck_listen]
     if airborne:
         argv.append("--airborne")
     for p in params:

@@ -184,10 +184,13 @@ def run_one(
     scenario: str, case_name: str, cell: Cell, seed: int, out: Path, flight: Flight = RADIO
 ) -> dict[str, Any]:
     """One mission through two relays on the sim clock; the result row."""
-    from bridge.platform import PlatformFeed, SimClock, open_session
+    from bridge.platform import PlatformFeed, SimClock
     from bridge.service import Mission, MissionConfig
     from guidance.scenarios import load_scenario
+    from mavwire.zenoh_session import open_session
     from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+    from sim_autopilot.deck import Deck
+    from sim_autopilot.deck_feed import subscribe_deck
     from sim_autopilot.platform_sim import PlatformPublisher, Profile
     from sim_autopilot.scenario import config_from_case
 
@@ -233,13 +236,16 @@ def run_one(
         lockstep=True,
         lockstep_timeout_s=LOCKSTEP_TIMEOUT_S,
     )
-    emu = Emulator(config_from_case(case, base, altitude_m=10.0))
+    emu_cfg = config_from_case(case, base, altitude_m=10.0)
+    deck = Deck()  # the platform's deck carries a vehicle standing on it
+    emu = Emulator(emu_cfg, deck=deck)
     holder["emu"] = emu
     zp = free_port(socket.SOCK_STREAM)
     bridge_s = open_session([f"tcp/127.0.0.1:{zp}"], [])
     pub_s = open_session([], [f"tcp/127.0.0.1:{zp}"])
     _pub = PlatformPublisher(pub_s, Profile.from_case(case), "tandem/platform/state", 50.0,
                              "tandem/clock")  # fmt: skip
+    _deck_sub = subscribe_deck(pub_s, deck, emu_cfg.origin, sim_clock)
     feed = PlatformFeed(bridge_s)
     cfg = MissionConfig(
         case=case, lockstep=True, end="land", altitude_m=5.0, envelope_margin=1.0,

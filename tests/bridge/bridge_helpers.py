@@ -12,10 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from bridge.links import AutopilotLink, SharedLink
-from bridge.platform import PlatformFeed, SimClock, open_session
+from bridge.platform import PlatformFeed, SimClock
 from bridge.service import Mission, MissionConfig, Outcome
 from guidance.scenarios import Case, load_scenario
+from mavwire.zenoh_session import open_session
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
+from sim_autopilot.deck import Deck
+from sim_autopilot.deck_feed import subscribe_deck
 from sim_autopilot.netem import Relay
 from sim_autopilot.platform_sim import PlatformPublisher, Profile
 from sim_autopilot.scenario import config_from_case
@@ -143,7 +146,10 @@ def fly_in_process(
         platform_fault_at_s,
     )
     feed = PlatformFeed(bridge_session)
-    emu = Emulator(emu_cfg).start()
+    deck = Deck()  # the platform's deck carries a vehicle standing on it
+    emu = Emulator(emu_cfg, deck=deck)
+    _deck_sub = subscribe_deck(pub_session, deck, emu_cfg.origin, lambda: emu.t_us * 1e-6)
+    emu.start()
     emu_ref.append(emu)
     if relay is not None:
         relay.start()

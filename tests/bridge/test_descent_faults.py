@@ -136,3 +136,24 @@ def test_an_estimate_drifting_on_the_deck_does_not_hold_a_delivered_payload(tmp_
     # the drift ran long enough to have stretched the link's estimate past its tolerance
     drifted_m = DRIFT_MPS * (fl.emu.time_ms / 1000.0 - fl.injected["t_s"])
     assert drifted_m > 0.5, drifted_m
+
+
+def test_the_payload_rides_the_moving_deck_after_touchdown(tmp_path) -> None:
+    """The emulator's deck carries what stands on it (`sim_autopilot.deck`): M1's vehicles,
+    landed and disarmed on the platform moving at 20 m/s, are still on the deck at the
+    end, each within its link half-length (1 m) and the touchdown tolerance of its centre
+    (a static ground would have left them behind at 0.2 m per cycle)."""
+    fl = _fly(tmp_path)
+    s = fl.outcome.summary
+    assert fl.outcome.state == "DONE" and fl.outcome.delivered, fl.outcome.reason
+    assert not s["hard_landing"]
+    t_s = fl.emu.time_ms / 1000.0
+    (cn, ce), vel = fl.emu.deck.motion(t_s)
+    assert math.hypot(*vel) > 15.0  # the deck is moving
+    for i in (0, 1):
+        tr = fl.emu.truth(i)
+        assert tr.on_ground and not tr.armed, (i, tr)
+        off = math.hypot(tr.pos_world[0] - cn, tr.pos_world[1] - ce)
+        assert off < 1.0 + 0.25, (i, off)
+        # at the deck's velocity of the last step (it accelerates: M1 turns)
+        assert math.hypot(tr.vel[0] - vel[0], tr.vel[1] - vel[1]) < 0.05

@@ -18,12 +18,12 @@ from bridge.platform import (
     PlatformState,
     SimClock,
     decode,
-    open_session,
 )
 from guidance.controller import Plan
 from guidance.reference import FormationReference, TerminalIntegral, terminal_command
 from guidance.sim import simulate
 from mavwire.platform_record import PLATFORM_SIZE
+from mavwire.zenoh_session import open_session
 from sim_autopilot.platform_sim import PlatformModel, PlatformPublisher, Profile
 from tandem_cli.procs import free_port
 

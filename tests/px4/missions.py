@@ -31,11 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from bridge.platform import DEFAULT_KEY, decode, open_session
+from bridge.platform import DEFAULT_KEY, decode
 from guidance import geodesy
 from guidance.allocation import uav_positions
 from guidance.gate import ApproachWindow
 from guidance.scenarios import load_scenario
+from mavwire.zenoh_session import open_session
 from sim_autopilot.geo import DEFAULT_ORIGIN
 from sim_autopilot.px4_sitl import Px4Sitl, float32, place_home
 from tandem_cli.procs import start_platform

@@ -17,9 +17,10 @@ import time
 import pytest
 
 from bridge.links import SharedLink, TrafficSnapshot
-from bridge.platform import PlatformFeed, open_session
+from bridge.platform import PlatformFeed
 from bridge.service import Mission, MissionConfig
 from guidance.scenarios import load_scenario
+from mavwire.zenoh_session import open_session
 from sim_autopilot.platform_sim import PlatformPublisher, Profile
 from sim_autopilot.router import Router, px4_sitl
 from tandem_cli.procs import free_port

@@ -11,9 +11,10 @@ import pytest
 from bridge_helpers import STATIONARY, case_of, cli_args
 
 from bridge.links import AutopilotLink
-from bridge.platform import PlatformFeed, open_session
+from bridge.platform import PlatformFeed
 from bridge.service import Mission, MissionConfig
 from mavwire.signing import write_key
+from mavwire.zenoh_session import open_session
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from tandem_cli.cmd_demo import fly_emulated
 from tandem_cli.procs import free_port

@@ -14,8 +14,9 @@ import time
 from bridge_helpers import STATIONARY, case_of
 
 from bridge.links import AutopilotLink
-from bridge.platform import PlatformFeed, open_session
+from bridge.platform import PlatformFeed
 from bridge.service import Mission, MissionConfig
+from mavwire.zenoh_session import open_session
 from sim_autopilot import Emulator, EmulatorConfig, VehicleConfig
 from sim_autopilot.scenario import config_from_case
 from tandem_cli.procs import ROOT, free_port, start_platform

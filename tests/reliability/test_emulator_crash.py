@@ -16,8 +16,9 @@ from pathlib import Path
 from bridge_helpers import STATIONARY, case_of
 
 from bridge.links import AutopilotLink
-from bridge.platform import PlatformFeed, open_session
+from bridge.platform import PlatformFeed
 from bridge.service import Mission, MissionConfig, Outcome
+from mavwire.zenoh_session import open_session
 from tandem_cli.procs import Helper, free_port, start_emulator, start_platform
 
 PARAMS = ("MPC_TILTMAX_AIR=70", "MPC_XY_VEL_MAX=25", "MPC_ACC_HOR_MAX=25")

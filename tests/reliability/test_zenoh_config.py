@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 from test_zenoh_security import certs, doc_block, free_tcp_port  # noqa: F401 (fixture)
 
-from bridge.platform import PlatformFeed, open_session
+from bridge.platform import PlatformFeed
 from bridge.zenoh_file import ZenohConfigError, load_config
+from mavwire.zenoh_session import open_session
 from tandem_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -61,3 +61,61 @@ def test_subprocess_bad_option_names_it():
     )  # fmt: skip
     assert res.returncode == 2
     assert "coupling" in res.stderr and "exactly 2" in res.stderr
+
+
+def test_subprocess_deck_carries_a_vehicle_standing_on_it():
+    """`--deck-listen`: a vehicle on the ground inside the deck's footprint reads the
+    platform's velocity and moves with it; before the platform is heard it stands still."""
+    import socket
+    import time
+
+    import numpy as np
+
+    from mavwire.platform_record import CLOCK_UNIX, PlatformState
+    from mavwire.zenoh_session import open_session
+    from sim_autopilot.geo import DEFAULT_ORIGIN
+
+    client = MavClient()
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        ep = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim_autopilot", "--vehicles", "1", "--bind-ports", "0",
+         f"--target-ports={client.port}", "--deck-listen", ep, "--duration", "8"],
+        stdout=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    session = None
+    try:
+        assert proc.stdout is not None
+        json.loads(proc.stdout.readline().removeprefix("READY "))
+        first = client.wait("LOCAL_POSITION_NED", lambda m: True, timeout=3)
+        assert (first.vx, first.vy) == (0.0, 0.0)
+        session = open_session([], [ep])
+        pub = session.declare_publisher("tandem/platform/state")
+        v = np.array([2.0, -1.0, 0.0])
+        t0 = time.time()
+        seq = 0
+        moved = None
+        while time.time() - t0 < 5.0:
+            t = time.time() - t0
+            seq += 1
+            st = PlatformState(
+                seq=seq, stamp_us=int(time.time() * 1e6), clock=CLOCK_UNIX,
+                origin=DEFAULT_ORIGIN, pos_ned=v * t, vel_ned=v, acc_ned=np.zeros(3),
+                a_max=0.0,
+            )  # fmt: skip
+            pub.put(st.encode())
+            last = client.msgs["LOCAL_POSITION_NED"][-1]
+            if t > 2.0 and moved is None:
+                moved = (t, last)
+            time.sleep(0.02)
+        assert moved is not None
+        t, lpn = moved
+        assert (lpn.vx, lpn.vy) == (2.0, -1.0), "not carried at the deck's velocity"
+        assert abs(lpn.x - 2.0 * t) < 1.0 and abs(lpn.y + 1.0 * t) < 0.5, (t, lpn)
+    finally:
+        if session is not None:
+            session.close()
+        proc.terminate()
+        proc.communicate(timeout=10)
+        client.close()
