@@ -99,6 +99,7 @@ from guidance.latency import (
     AccelEstimator,
     ClockSync,
     horizon_problem,
+    platform_at_sample,
     predict,
     predict_platform,
 )
@@ -1201,7 +1202,11 @@ class Mission:
             )  # fmt: skip
             if w.in_contact and not was:
                 self._touched_at[link.name] = np.array(p, dtype=float)
-                self._deck_at_touch[link.name] = np.array(deck_now[0], dtype=float)
+                # the deck where this vehicle's sample was taken (A's and B's samples
+                # differ in age by up to the jitter: at 20 m/s and 100 ms jitter the
+                # mean instant put A's touch point 0.35 m off, a -10 deg link error)
+                at_sample = self._platform_now(link.name)[0]
+                self._deck_at_touch[link.name] = np.array(at_sample, dtype=float)
                 self._event(
                     f"{link.name}: on the deck ({w.how}; descending "
                     f"{w.vz_contact_mps:.2f} m/s before)"
@@ -1238,18 +1243,15 @@ class Mission:
             self._goto(st.LAND, "on_deck", f"on the deck HARD ({td['reason']}; {words}): disarming")
         self._land_started = self.now_s()
 
-    def _platform_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The platform's message predicted (or taken back) to the raw samples' instant."""
+    def _platform_now(self, name: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The platform's message predicted (or taken back) to vehicle `name`'s raw
+        sample's instant (`guidance.latency.platform_at_sample`); None: to the mean of
+        A's and B's."""
         if self._platform_msg is None:
             return np.zeros(3), np.zeros(3), np.zeros(3)
-        tau = self.horizons.get("platform", 0.0) - 0.5 * (
-            self.horizons.get("A", 0.0) + self.horizons.get("B", 0.0)
-        )
-        mp, mv, ma = self._platform_msg
-        if tau >= 0.0:
-            return predict_platform(mp, mv, ma, tau)
-        pp, pv = predict(mp, mv, ma, tau)
-        return pp, pv, ma
+        hs = [self.horizons.get(n, 0.0) for n in ((name,) if name else ("A", "B"))]
+        h = self.horizons.get("platform", 0.0)
+        return platform_at_sample(*self._platform_msg, h, sum(hs) / len(hs))
 
     def _land_cycle(self, pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarray) -> None:
         """On the deck (touchdown judged): each vehicle goes on down at the landing speed

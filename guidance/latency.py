@@ -179,6 +179,25 @@ def predict_platform(
     return p2, v2, a2
 
 
+def platform_at_sample(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    h_platform: float,
+    h_sample: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The platform at the instant of one vehicle's sample: its message (whose state the
+    cycle predicts h_platform s ahead) moved by h_platform - h_sample, the sample's own
+    horizon taken off. Forward under the platform's motion model (`predict_platform`),
+    back at constant acceleration. Each vehicle's own: over a jittery link A's and B's
+    samples differ in age by up to the jitter, and at 20 m/s 50 ms is a metre of deck."""
+    tau = h_platform - h_sample
+    if tau >= 0.0:
+        return predict_platform(p, v, a, tau)
+    pp, pv = predict(p, v, a, tau)
+    return pp, pv, np.array(a, dtype=float)
+
+
 class AccelEstimator:
     """A vehicle's acceleration from its velocity samples (LOCAL_POSITION_NED has none):
     the difference quotient of successive samples, low-passed with time constant `tc_s`;

@@ -13,6 +13,7 @@ from guidance.latency import (
     ClockSync,
     horizon_problem,
     maneuver_of,
+    platform_at_sample,
     predict,
     predict_platform,
 )
@@ -214,3 +215,25 @@ def test_horizon_bound_names_the_state() -> None:
     why = horizon_problem("platform", 0.45, 0.4)
     assert why is not None and "platform" in why and "stale" in why and "0.450" in why
     assert "not finite" in (horizon_problem("B", math.inf, 0.4) or "")
+
+
+def test_the_deck_at_each_vehicles_sample_instant() -> None:
+    """platform_at_sample: the message moved by h_platform - h_sample, forward on the
+    motion model, back at constant acceleration, continuous through zero; two samples
+    0.1 s apart in age see a 20 m/s deck 2 m apart."""
+    p, v, a = np.array([5.0, -2.0, 0.3]), np.array([20.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    fwd = platform_at_sample(p, v, a, 0.25, 0.05)
+    ref = predict_platform(p, v, a, 0.2)
+    for x, y in zip(fwd, ref, strict=True):
+        assert np.allclose(x, y)
+    back = platform_at_sample(p, v, a, 0.05, 0.25)
+    assert np.allclose(back[0], p + v * -0.2 + 0.5 * a * 0.04)
+    assert np.allclose(back[1], v - 0.2 * a) and np.allclose(back[2], a)
+    eps = 1e-7
+    lo, hi = (
+        platform_at_sample(p, v, a, 0.1, 0.1 + eps),
+        platform_at_sample(p, v, a, 0.1 + eps, 0.1),
+    )
+    assert np.allclose(lo[0], hi[0], atol=1e-5) and np.allclose(lo[1], hi[1], atol=1e-5)
+    older, newer = platform_at_sample(p, v, a, 0.2, 0.3), platform_at_sample(p, v, a, 0.2, 0.2)
+    assert float(np.hypot(*(newer[0][:2] - older[0][:2]))) == pytest.approx(2.0, abs=0.01)
