@@ -107,6 +107,7 @@ from guidance.latency import (
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
 TAKEOFF_SETTLE_S = 3.0
+REALTIME_CLOCK_S = 0.5  # real time: the engagement repeated this often to the platform
 # TIMESYNC on a radio ("minimal" streams): twice a second took two PX4 through one 57,600
 # baud link from 89 to 90.1 % (measured); once a second, the 16-answer fit spans 16 s
 RADIO_TIMESYNC_PERIOD_S = 1.0  # at the mission altitude this long: guidance starts
@@ -195,6 +196,7 @@ class Mission:
         self._clock_sent_us, self._engage_sent = -1, -1
         self.safety: dict[str, Any] = {}
         self.t_engage_s: float | None = None
+        self._engage_platform_us: int | None = None  # the engagement on the platform's clock
         self.last_cycle_ms = -1
         self.standing: tuple[Any, Any] | None = None  # setpoint builders while waiting
         self._last_stream = 0.0
@@ -443,21 +445,35 @@ class Mission:
             link.send_setpoint(build(), link.last_t_boot_ms)
 
     def _publish_clock(self, now_us: int, force: bool = False) -> None:
-        """The mission clock to the platform publisher: forward only (it may run one step
-        ahead, see `_fly`; the platform's future tolerance covers that)."""
+        """The mission clock and the engagement to the platform publisher: forward only
+        (it may run one step ahead, see `_fly`; the platform's future tolerance covers
+        that). In real time the clock is the UNIX time and only the engagement matters
+        (`tandem platform --start-on-engage`): sent when it changes and every
+        REALTIME_CLOCK_S for a publisher that joins late, not every cycle."""
         engage = self._engage_us()
         if self.clock_pub is None:
             return
         if not force and now_us <= self._clock_sent_us and engage == self._engage_sent:
+            return
+        if (
+            not self.cfg.lockstep
+            and not force
+            and engage == self._engage_sent
+            and now_us - self._clock_sent_us < REALTIME_CLOCK_S * 1e6
+        ):
             return
         now_us = max(now_us, self._clock_sent_us)
         self.clock_pub.publish(now_us, engage)
         self._clock_sent_us, self._engage_sent = now_us, engage
 
     def _engage_us(self) -> int:
-        if self.t_engage_s is None or not self.cfg.lockstep:
-            return -1
-        return round(self.t_engage_s * 1e6)
+        """The engagement on the platform's clock (`platform_now_us`); -1 before it."""
+        return -1 if self._engage_platform_us is None else self._engage_platform_us
+
+    def _engaged(self) -> None:
+        """The guidance starts now: its time origin, also on the platform's clock."""
+        self.t_engage_s = self.now_s()
+        self._engage_platform_us = self.platform_now_us()
 
     # ------------------------------------------------------------------ phases
 
@@ -838,7 +854,7 @@ class Mission:
             if link.mode != OFFBOARD or not link.armed:
                 raise SafetyStop(f"{link.name}: not airborne in OFFBOARD ({mode_name(link.mode)})")
         self._goto(st.GUIDANCE, "airborne_start", "airborne start")
-        self.t_engage_s = self.now_s()
+        self._engaged()
 
     # ------------------------------------------------------------------ the loop
 
@@ -932,7 +948,10 @@ class Mission:
                 link.send_heartbeat(t_cycle_wall)
             if self.clock_pub is not None:
                 self._publish_clock(self.platform_now_us())
-                self.feed.wait_for(self._platform_min_stamp(), 0.05, self.t_engage_s is not None)
+                if cfg.lockstep:
+                    self.feed.wait_for(
+                        self._platform_min_stamp(), 0.05, self.t_engage_s is not None
+                    )
             timer.lap("platform_wait")
             self._check_signal()
             self._check_links()
@@ -1081,7 +1100,7 @@ class Mission:
         )
         if self.down_ref <= target_down and ok and (still or settled):
             self._goto(st.GUIDANCE, "at_altitude", f"both at {-target_down:.1f} m")
-            self.t_engage_s = self.now_s()
+            self._engaged()
 
     def _guided_cycle(self, m: Measured, target_down: float) -> None:
         """GUIDANCE and TERMINAL: the pure cycle's setpoints sent, its records kept."""

@@ -44,6 +44,11 @@ With a key every vehicle signs all it sends. With require_signing a frame withou
 fresh signature is dropped silently (no ACK, no state change) unless PX4 takes its id
 unsigned (RADIO_STATUS, ADSB_VEHICLE, COLLISION); emu.stats(i)["signing"] counts them.
 
+A moving deck: ``Emulator(cfg, deck=Deck())`` with ``sim_autopilot.deck_feed.subscribe_deck``
+(``--deck-listen ENDPOINT`` on the command line) carries a vehicle standing within the
+deck's footprint with the platform, from the platform's own Zenoh messages; without one
+the ground stands still everywhere, as PX4 SIH's.
+
 Vehicle start: on the ground, disarmed, in Hold (AUTO.LOITER), or with ``airborne`` armed in
 OFFBOARD holding the start velocity and altitude as if a client had been streaming
 setpoints (without a client the offboard-loss failsafe follows after COM_OF_LOSS_T).
@@ -71,7 +76,9 @@ addition to the other streams on their sim-time schedule), stamped T = time_boot
 A client loop: wait for LOCAL_POSITION_NED of every vehicle with the same T; send any
 commands (mode changes, arming) first, then one setpoint per vehicle stamped T. Messages
 sent before the releasing setpoint are handled before the step, so the run is a function
-of the client's decisions only: the same seeded scenario gives bit-identical telemetry.
+of the client's decisions only: the same seeded scenario gives bit-identical telemetry
+(with a deck, while a vehicle stands on a deck that accelerates, to within the deck's
+extrapolation between two platform messages, well under a micrometre).
 At start-up the world waits (up to the timeout) for the first setpoint of every vehicle.
 """
 

@@ -6,10 +6,14 @@ longitudinal acceleration as in docs/parameters.md); the last segment lasts fore
 motion uses the reference simulator's model (`guidance.platform.rk4_step`, 10 ms steps).
 
 Clocks: in real time the publisher stamps UNIX time and publishes at `rate_hz`, moving
-from its own start. In lockstep (`clock_key` given) it follows the mission clock the
-bridge publishes: it sits at its initial position (zero velocity) until the engagement
-starts, then moves from its initial state; it publishes at `rate_hz` of mission time on
-boundaries counted from the engagement (so which sample a cycle sees is deterministic).
+from its own start, or (`engage_key`, `tandem platform --start-on-engage`) standing at
+its start until the bridge announces the engagement on the clock key, then moving from
+its start state, so a real-time flight (PX4 SITL) meets the platform where the scenario
+puts it at engagement, as a lockstep flight does. In lockstep (`clock_key` given) it
+follows the mission clock the bridge publishes: it sits at its initial position (zero
+velocity) until the engagement starts, then moves from its initial state; it publishes at
+`rate_hz` of mission time on boundaries counted from the engagement (so which sample a
+cycle sees is deterministic).
 
 A TOML profile:
 
@@ -271,7 +275,13 @@ class PlatformPublisher:
         clock_key: str | None = None,
         fault: str | None = None,
         fault_at_s: float = math.inf,
+        engage_key: str | None = None,
     ) -> None:
+        """clock_key: follow the lockstep mission clock there; engage_key (real time):
+        stand at the profile's start, at rest, until the bridge's engagement announced
+        there, then move from the start state on (`run_realtime`)."""
+        if clock_key is not None and engage_key is not None:
+            raise ValueError("clock_key, engage_key: one or the other (lockstep or real time)")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz: must be > 0 (got {rate_hz})")
         if fault is not None and fault not in FAULTS:
@@ -287,6 +297,10 @@ class PlatformPublisher:
         self._sub = None
         if clock_key is not None:
             self._sub = session.declare_subscriber(clock_key, self._on_clock)
+        self.follow_engagement = engage_key is not None
+        self.engage_us: int | None = None  # the bridge's engagement, UNIX time [us]
+        if engage_key is not None:
+            self._sub = session.declare_subscriber(engage_key, self._on_engage)
 
     def trigger(self, fault: str) -> None:
         """Start motion fault `fault` now (at the model's current time): a test watching
@@ -324,16 +338,32 @@ class PlatformPublisher:
         t_rel = (stamp - engage_us) * 1e-6 if engaged else -1.0
         self._publish(t_rel, stamp, CLOCK_SIM, engaged)
 
+    def _on_engage(self, sample: zenoh.Sample) -> None:
+        try:
+            _, engage_us = decode_clock(sample.payload.to_bytes())
+        except PlatformMessageError:
+            return
+        if engage_us >= 0 and self.engage_us is None:  # the first engagement holds
+            self.engage_us = engage_us
+
     def run_realtime(self, duration_s: float = math.inf) -> None:
-        """Publish at rate_hz on the wall clock until `stop()` or `duration_s`."""
+        """Publish at rate_hz on the wall clock until `stop()` or `duration_s`: moving
+        from the start, or (engage_key) at rest at the start until the engagement and
+        moving from it, the profile's time (and a fault's) counted from the engagement."""
         t0 = time.monotonic()
         k = 0
         while not self.stopped.is_set():
-            t_rel = k * self.period_us * 1e-6
-            if t_rel > duration_s:
+            if k * self.period_us * 1e-6 > duration_s:
                 break
-            self.model.advance_to(t_rel)
-            self._publish(t_rel, time.time_ns() // 1000, CLOCK_UNIX, True)
+            now_us = time.time_ns() // 1000
+            t_rel, moving = k * self.period_us * 1e-6, True
+            if self.follow_engagement:
+                e = self.engage_us
+                moving = e is not None and now_us >= e
+                t_rel = (now_us - e) * 1e-6 if moving and e is not None else -1.0
+            if moving:
+                self.model.advance_to(t_rel)
+            self._publish(t_rel, now_us, CLOCK_UNIX, moving)
             k += 1
             delay = t0 + k * self.period_us * 1e-6 - time.monotonic()
             if delay > 0:

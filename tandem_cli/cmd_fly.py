@@ -440,7 +440,9 @@ def fly(
             link.enable_signing(k, require_signed, link_id=i)
     session = open_session(listen, connect, zenoh_conf)
     feed = PlatformFeed(session, key)
-    clock = SimClock(session) if cfg.lockstep else None
+    # the mission clock in lockstep; in real time the engagement, for a simulated
+    # platform that starts its motion with the guidance (`tandem platform --start-on-engage`)
+    clock = SimClock(session)
     rec = Recorder(out / "engagement.rrd" if rrd else None, spawn=spawn, connect=viewer)
     try:
         mission = Mission(cfg, link_a, link_b, feed, out, rec, clock, log=log)

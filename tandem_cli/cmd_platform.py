@@ -51,6 +51,8 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError(f"--duration: must be > 0 s (got {args.duration})")
     if math.isnan(args.fault_at):
         raise ValueError("--fault-at: must be a number of seconds (got nan)")
+    if args.clock is not None and args.start_on_engage is not None:
+        raise ValueError("--start-on-engage: real time only, not with --clock (lockstep)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -86,6 +88,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="KEY",
         help=f"follow the lockstep mission clock on KEY (default {CLOCK_KEY})",
     )
+    p.add_argument(
+        "--start-on-engage",
+        nargs="?",
+        const=CLOCK_KEY,
+        default=None,
+        metavar="KEY",
+        help="real time: stand at the start until the bridge's engagement on KEY (default "
+        f"{CLOCK_KEY}), then move from the start state",
+    )
     p.add_argument("--duration", type=float, default=math.inf, help="stop after [s]")
     p.add_argument("--fault", choices=FAULTS, help="inject a fault (tests)")
     p.add_argument(
@@ -118,8 +129,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"tandem platform: {exc}", file=sys.stderr)
         return 2
     pub = PlatformPublisher(
-        session, profile, args.key, args.rate, args.clock, args.fault, args.fault_at
-    )
+        session, profile, args.key, args.rate, args.clock, args.fault, args.fault_at,
+        args.start_on_engage,
+    )  # fmt: skip
     done = threading.Event()
 
     def _stop(*_: Any) -> None:
@@ -129,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     print(
-        f"READY platform on {args.key} ({'mission clock' if args.clock else 'wall clock'})",
+        f"READY platform on {args.key} ({'mission clock' if args.clock else 'wall clock'}"
+        f"{', starting on the engagement' if args.start_on_engage else ''})",
         flush=True,
     )
     try:

@@ -247,9 +247,10 @@ def fly_px4(
         )
         zp = free_port(socket.SOCK_STREAM)
         origin_arg = f"{origin.lat_deg},{origin.lon_deg},{origin.alt_m}"
-        platform = start_platform(
-            zp, scenario, case_name, clock=False, extra=("--origin", origin_arg)
-        )
+        platform = start_platform(  # moving from its start when the guidance starts
+            zp, scenario, case_name, clock=False,
+            extra=("--origin", origin_arg, "--start-on-engage"),
+        )  # fmt: skip
         try:
             with sitl.truth.record() as rec:
                 outcome = fly(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import struct
+import threading
 import time
 
 import numpy as np
@@ -123,6 +124,44 @@ def test_zenoh_feed_and_clocked_publisher_over_loopback():
         # M1: +0.5 m/s^2 along the velocity, 0.11 s into the engagement
         assert np.hypot(*fix.vel[:2]) == pytest.approx(2.0 + 0.5 * 0.11, abs=1e-3)
     finally:
+        s_pub.close()
+        s_bridge.close()
+
+
+def test_realtime_publisher_starts_its_motion_on_the_engagement():
+    """`--start-on-engage`: in real time the platform stands at its start, at rest, until
+    the bridge announces the engagement, then moves from its start state with the
+    profile's time counted from it (so PX4 meets it where a lockstep flight does)."""
+    port = free_port(__import__("socket").SOCK_STREAM)
+    s_bridge = open_session([f"tcp/127.0.0.1:{port}"], [])
+    s_pub = open_session([], [f"tcp/127.0.0.1:{port}"])
+    case = case_of(MANEUVERING, "M1")
+    prof = Profile.from_case(case)
+    pub = PlatformPublisher(s_pub, prof, "tandem/platform/state", 50.0, engage_key="tandem/clock")
+    runner = threading.Thread(target=pub.run_realtime, daemon=True)
+    try:
+        feed = PlatformFeed(s_bridge)
+        clock = SimClock(s_bridge)
+        runner.start()
+        assert feed.wait_for(0, 10.0) is not None, "no platform message within 10 s"
+        time.sleep(0.3)
+        clock.publish(time.time_ns() // 1000, -1)  # not engaged yet: still at rest
+        time.sleep(0.2)
+        st = feed.latest
+        assert st is not None and not st.running and np.allclose(st.vel_ned, 0.0)
+        assert np.allclose(st.pos_ned[:2], prof.p0)
+        engage_us = time.time_ns() // 1000
+        clock.publish(engage_us, engage_us)
+        moving = feed.wait_for(engage_us + 400_000, 5.0, running=True)
+        assert moving is not None and moving.running
+        t = (moving.stamp_us - engage_us) * 1e-6
+        model = PlatformModel(prof)
+        model.advance_to(round(t, 2))  # the publisher's 10 ms steps
+        assert np.allclose(moving.pos_ned[:2], model.p, atol=0.05), (t, moving.pos_ned, model.p)
+        assert np.hypot(*moving.vel_ned[:2]) == pytest.approx(2.0 + 0.5 * t, abs=0.02)
+    finally:
+        pub.stop()
+        runner.join(2.0)
         s_pub.close()
         s_bridge.close()
 

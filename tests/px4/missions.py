@@ -174,7 +174,7 @@ def fly_case(
             try:
                 helper = start_platform(
                     zp, scenario, case_name, clock=False,
-                    extra=("--connect", f"tcp/127.0.0.1:{rp}"),
+                    extra=("--connect", f"tcp/127.0.0.1:{rp}", "--start-on-engage"),
                 )  # fmt: skip
                 if during is not None:
                     during(out)
