@@ -74,6 +74,7 @@ from bridge.terminal import (
     DECK_MARGIN_M,
     FLARE_LEAD_M,
     LAND_MPS,
+    SETTLE_MAX_S,
     contact,
     deck_hold_target,
     delivery_text,
@@ -1287,10 +1288,14 @@ class Mission:
             touched = self._touched_at.get(link.name, p)
             w = self._settled.setdefault(link.name, ContactWatch(touch_height_m=0.0))
             z_ref = self._land_ref.get(link.name, float(touched[2]))
-            if not w.update(
+            settled = w.update(
                 t, math.nan, float(v[2]), z_ref - float(p[2]), link.landed_state == ON_GROUND,
                 float(p[2]),
-            ):  # fmt: skip
+            )  # fmt: skip
+            pushed_s = t - self._land_started
+            if not settled and pushed_s >= SETTLE_MAX_S:
+                settled, w.how = True, f"pushed {pushed_s:.1f} s since the touchdown"
+            if not settled:
                 z_ref = min(
                     float(touched[2]) + DECK_MARGIN_M,
                     z_ref + LAND_MPS * self._cycle_dt,

@@ -70,6 +70,12 @@ SOFT_VERTICAL_MPS = 0.5
 # descent_mps was flown off onto the deck (SIH's truth: 0.54 m/s at contact for 0.3 asked;
 # with 0.3 m/s and a 0.1 m lead still 0.33-0.56 m/s over seven flights)
 FLARE_LEAD_M = 0.05
+# After the touchdown a vehicle pushed down this long counts as settled whatever its
+# vertical estimate says: standing on SIH's ground PX4's estimate can read a steady
+# descent (0.1-0.26 m/s) for 10 s or more while the truth stands, so neither "stopped" nor
+# "crept" fired and A settled 28 s after its contact (a CI flight; the landing's 30 s ran
+# out). Found in contact and pushed at LAND_MPS for this long, it cannot be hovering.
+SETTLE_MAX_S = 6.0
 
 
 def judge_delivery(
