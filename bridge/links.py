@@ -165,6 +165,7 @@ class GnssFix:
     lon_deg: float
     vel_ne: np.ndarray | None  # (2,) m/s north, east; None when unknown
     t_rx: float
+    alt_m: float = math.nan  # MSL altitude (guidance.baro: the ground under the barometer)
 
 
 @dataclass
@@ -231,9 +232,12 @@ class AutopilotLink:
         self.sysid: int | None = None
         self.heartbeat: Heartbeat | None = None
         self.kin: Kinematics | None = None
-        # recent LOCAL_POSITION_NED samples (t_boot s, n, e, vn, ve): the estimate at a
-        # GNSS fix's time (guidance.gnss); ~3 s at 100 Hz
-        self.kin_history: deque[tuple[float, float, float, float, float]] = deque(maxlen=300)
+        # recent LOCAL_POSITION_NED samples (t_boot s, n, e, vn, ve, d, vd): the estimate at a
+        # GNSS fix's or a barometer sample's time (guidance.gnss, guidance.baro); ~3 s at 100 Hz
+        self.kin_history: deque[tuple[float, ...]] = deque(maxlen=300)
+        # the barometer (ALTITUDE.altitude_monotonic: PX4's uncorrected baro altitude), the
+        # recent samples (t_boot s, m up), oldest first
+        self.baro: deque[tuple[float, float]] = deque(maxlen=100)
         self.gnss: GnssFix | None = None
         self.gnss_fixes: deque[GnssFix] = deque(maxlen=50)  # the recent ones, oldest first
         self.landed_state = LANDED_UNDEFINED
@@ -435,7 +439,9 @@ class AutopilotLink:
                 t_rx=now,
             )
             self.last_t_boot_ms = max(self.last_t_boot_ms, int(msg.time_boot_ms))
-            self.kin_history.append((msg.time_boot_ms * 1e-3, *vals[:2], *vals[3:5]))
+            self.kin_history.append(
+                (msg.time_boot_ms * 1e-3, *vals[:2], *vals[3:5], vals[2], vals[5])
+            )
         elif mtype == "GPS_RAW_INT":
             if msg.fix_type >= 3:
                 self.gnss = GnssFix(
@@ -444,8 +450,13 @@ class AutopilotLink:
                     msg.lon * 1e-7,
                     fix_velocity(msg.vel, msg.cog),
                     now,
+                    msg.alt * 1e-3,
                 )
                 self.gnss_fixes.append(self.gnss)
+        elif mtype == "ALTITUDE":
+            t_s, alt = msg.time_usec * 1e-6, float(msg.altitude_monotonic)
+            if math.isfinite(alt) and (not self.baro or t_s > self.baro[-1][0]):
+                self.baro.append((t_s, alt))
         elif mtype == "TIMESYNC":
             if msg.tc1 != 0 and msg.ts1 in self._ts_sent:  # an answer to one of ours
                 self._ts_sent.remove(msg.ts1)

@@ -87,6 +87,9 @@ class MissionConfig:
     # state). The fix's delay behind its stamp: 0 for PX4 SIH, ~EKF2_GPS_DELAY for a receiver
     gnss_correction: str = "auto"
     gnss_delay_s: float = 0.0
+    # correct each vehicle's vertical estimate by its barometer (guidance.baro), calibrated
+    # on the ground before the arming; "auto" as gnss_correction
+    baro_correction: str = "auto"
     # real time: a cycle starts when the newest positions of both vehicles have arrived
     # ("telemetry"; rate-capped at twice rate_hz, the tick 1.5 periods late as fallback) or
     # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
@@ -143,7 +146,7 @@ class MissionConfig:
             raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
-        for name in ("keeper", "gnss_correction"):
+        for name in ("keeper", "gnss_correction", "baro_correction"):
             v = getattr(self, name)
             if v not in ("auto", "on", "off"):
                 raise ValueError(f"{name}: must be 'auto', 'on' or 'off' (got {v!r})")

@@ -60,6 +60,7 @@ from bridge.links import (
     ON_GROUND,
     AutopilotLink,
     Result,
+    Setpoint,
     configure_streams,
     discover,
     mode_name,
@@ -83,6 +84,7 @@ from bridge.terminal import (
     landing_reason,
     press_target,
 )
+from guidance.baro import BaroCorrection
 from guidance.controller import Guidance
 from guidance.envelope import EnvelopeError, VehicleCapability, check_mission, fit_limits
 from guidance.gate import (
@@ -127,6 +129,8 @@ OBL_ACTIONS = {
 
 GNSS_HZ = 10.0  # GPS_RAW_INT rate for the GNSS correction
 GNSS_RADIO_HZ = 2.0  # the same over a real radio (minimal streams)
+BARO_HZ = 50.0  # ALTITUDE (the barometer) for guidance.baro; PX4 SIH's baro runs at 50 Hz
+BARO_RADIO_HZ = 5.0  # the same over a real radio (minimal streams)
 
 
 @dataclass
@@ -257,6 +261,13 @@ class Mission:
         # the mission was fitted into (guidance.envelope)
         self.gnss = {link.name: GnssCorrection() for link in self.links}
         self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
+        # each vehicle's vertical estimate corrected by its barometer (guidance.baro),
+        # calibrated while the vehicles stand on the ground before the arming
+        self.baro = {link.name: BaroCorrection() for link in self.links}
+        self._baro_on = cfg.baro_correction != "off" and not cfg.lockstep
+        self._baro_rest = True
+        self._baro_used: dict[str, float] = {link.name: -math.inf for link in self.links}
+        self._baro_fix: dict[str, float] = {link.name: -math.inf for link in self.links}
         self._emulator = False  # the vehicles answered SIM_KDV (the project's emulator)
         self.envelope_fit: dict[str, Any] = {}
         for link in self.links:
@@ -430,6 +441,7 @@ class Mission:
             link.poll()
             link.send_heartbeat()
         self._update_gnss()  # no fix is skipped while a verb waits
+        self._update_baro()
         self._tlog.flush()
         if all(link.sysid is not None for link in self.links):
             self._timesync()
@@ -443,7 +455,7 @@ class Mission:
         self.last_cycle_ms = self.now_ms()
         self._publish_clock(self.platform_now_us())
         for link, build in zip(self.links, self.standing, strict=True):
-            link.send_setpoint(build(), link.last_t_boot_ms)
+            self._send(link, build())
 
     def _publish_clock(self, now_us: int, force: bool = False) -> None:
         """The mission clock and the engagement to the platform publisher: forward only
@@ -543,6 +555,9 @@ class Mission:
                 # 2 x 10 Hz of fixes beside the setpoints (docs/one-link.md)
                 gnss_hz = GNSS_RADIO_HZ if self.cfg.streams == "minimal" else GNSS_HZ
                 link.set_message_interval(24, gnss_hz, tick=self._stream)  # GPS_RAW_INT
+            if self._baro_on:  # the barometer for guidance.baro (ALTITUDE)
+                baro_hz = BARO_RADIO_HZ if self.cfg.streams == "minimal" else BARO_HZ
+                link.set_message_interval(141, baro_hz, tick=self._stream)
             if (
                 link.resolve_origin(self.cfg.connect_timeout_s, tick=self._stream)
                 is not Result.SUCCESS
@@ -578,6 +593,7 @@ class Mission:
         samples stay in `_raw` (the touchdown is judged on them)."""
         assert self.frame is not None
         self._update_gnss()
+        self._update_baro()
         out, raw = [], []
         if not self.ages:
             self._update_latency()
@@ -588,6 +604,8 @@ class Mission:
             pos = self.frame.from_local(link.origin, kin.pos)
             corr = self.gnss[link.name]  # guidance.gnss: the estimate's wander removed
             pos, vel = corr.position(pos), corr.velocity(kin.vel.copy())
+            baro = self.baro[link.name]  # guidance.baro: and its vertical wander
+            pos[2], vel[2] = baro.down(float(pos[2])), baro.down_rate(float(vel[2]))
             raw += [pos, vel]
             # velocity only: the acceleration estimated from successive velocity samples
             # (`_accel`, reported) amplifies their noise, and predicting A and B with it
@@ -630,6 +648,55 @@ class Mission:
                 est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
                 fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
                 corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+
+    def _update_baro(self) -> None:
+        """Each new barometer sample against the estimate at its time (guidance.baro): at
+        rest on the ground before the arming the calibration, after it the offsets; each
+        new GNSS fix's altitude refines the ground under the barometer."""
+        if not self._baro_on or self.frame is None:
+            return
+        for link in self.links:
+            hist, corr = link.kin_history, self.baro[link.name]
+            if link.origin is None or len(hist) < 2 or not link.baro:
+                continue
+            h = np.asarray(hist)
+            for t, alt in link.baro:
+                if t <= self._baro_used[link.name]:
+                    continue
+                est = at_time(h[:, 0], h[:, 1:], t)
+                if est is None:
+                    if t > h[-1, 0]:
+                        break  # the estimate at its time has not come yet
+                    self._baro_used[link.name] = t
+                    continue
+                self._baro_used[link.name] = t
+                local = np.array([est[0], est[1], est[4]])
+                down = float(self.frame.from_local(link.origin, local)[2])
+                if self._baro_rest and not link.armed:
+                    corr.rest(alt, down)
+                elif not self._baro_rest:
+                    corr.update(t, alt, down, float(est[5]))
+            if self._baro_rest:
+                continue
+            for fix in link.gnss_fixes:  # oldest first; each once the barometer is past it
+                if fix.t_s <= self._baro_fix[link.name] or not math.isfinite(fix.alt_m):
+                    continue
+                if corr.t_last is None or fix.t_s > corr.t_last:
+                    break
+                self._baro_fix[link.name] = fix.t_s
+                d = float(self.frame.from_global(fix.lat_deg, fix.lon_deg, fix.alt_m)[2])
+                corr.fix(fix.t_s, d)
+
+    def _send(self, link: AutopilotLink, s: Setpoint) -> bool:
+        """A setpoint in true (corrected) terms -> the vehicle's own estimate: its down and
+        down rate moved by the barometer's offsets (guidance.baro; the horizontal offsets
+        are in the setpoint already, `_veh` and the cycle's `offsets`)."""
+        b = self.baro[link.name]
+        if b.offset or b.vel_offset:
+            s = replace(s, pos=s.pos.copy(), vel=s.vel.copy())
+            s.pos[2] += b.offset
+            s.vel[2] += b.vel_offset
+        return link.send_setpoint(s, link.last_t_boot_ms)
 
     def _veh(self, link: AutopilotLink, pos: Any) -> np.ndarray:
         """A corrected (true) common-frame position -> where the vehicle's estimate must go."""
@@ -726,6 +793,9 @@ class Mission:
             if self.cfg.gnss_correction == "auto":
                 self._gnss_on = False  # the emulator: its estimate is its state
                 self.gnss = {n: GnssCorrection() for n in self.gnss}
+            if self.cfg.baro_correction == "auto":
+                self._baro_on = False
+                self.baro = {n: BaroCorrection() for n in self.baro}
             self._emulator = True
             return float(kdv), "SIM_KDV"
         kdv = link.get_param("SIH_KDV", timeout=1.0, tick=self._stream)
@@ -830,6 +900,7 @@ class Mission:
         return make(self.a, p_a), make(self.b, p_b)
 
     def _arm(self) -> None:
+        self._baro_close_rest()
         self.standing = self._hover_builders()
         t0 = self.now_s()
         while self.now_s() - t0 < 1.0:  # PX4: setpoints must stream before OFFBOARD
@@ -846,6 +917,22 @@ class Mission:
             if res is not Result.SUCCESS:
                 raise SafetyStop(f"{link.name}: arming refused ({res.value})" + _why(link))
         self._goto(st.TAKEOFF, "armed", "both armed")
+
+    def _baro_close_rest(self) -> None:
+        """The vehicles stood on the ground until now: the barometer's calibration ends."""
+        self._update_baro()
+        self._baro_rest = False
+        if not self._baro_on:
+            return
+        for link in self.links:
+            b = self.baro[link.name]
+            if b.calibrated:
+                self._event(
+                    f"{link.name}: barometer at rest, ground at D {b.ground_down:.2f} m "
+                    "(the vertical estimate corrected by it: guidance.baro)"
+                )
+            else:
+                self._event(f"{link.name}: no barometer at rest (ALTITUDE): vertical estimate kept")
 
     def _engage_airborne(self) -> None:
         """PIL: the vehicles start airborne in the scenario's state; engage now."""
@@ -1048,7 +1135,7 @@ class Mission:
             else:
                 self._last_pair_s, self._held_pair = now, (sp_a, sp_b)
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
-            if not link.send_setpoint(s, link.last_t_boot_ms):
+            if not self._send(link, s):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
 
     def _takeoff_cycle(
@@ -1303,9 +1390,7 @@ class Mission:
                 )
                 self._land_ref[link.name] = z_ref
                 target = self._veh(link, [touched[0], touched[1], z_ref])
-                link.send_setpoint(
-                    sp.position(self.frame, link.origin, target, LAND_MPS), link.last_t_boot_ms
-                )
+                self._send(link, sp.position(self.frame, link.origin, target, LAND_MPS))
                 continue
             if link.name not in self._pressed:
                 self._pressed[link.name] = np.array(p, dtype=float)
@@ -1316,10 +1401,7 @@ class Mission:
             # (0.63 m/s); pressed by a position alone PX4 stays "in air" and refuses the
             # disarm (measured on PX4 SIH)
             target = self._veh(link, press_target(self._pressed[link.name]))
-            link.send_setpoint(
-                sp.position(self.frame, link.origin, target, LAND_PUSH_MPS),
-                link.last_t_boot_ms,
-            )
+            self._send(link, sp.position(self.frame, link.origin, target, LAND_PUSH_MPS))
             if self.now_ms() % 100 < 10:
                 link.send_command(400, (0.0,))
         if self.now_s() - self._land_started > 30.0:
@@ -1442,6 +1524,10 @@ class Mission:
                 "formation_keeper": {"on": self.cycle.keeper_on, **self.cycle.keeper_info}
                 if self.cfg.setpoint_mode == "track"
                 else None,
+                "baro_correction": {
+                    link.name: {"on": self._baro_on, **self.baro[link.name].report()}
+                    for link in self.links
+                },
                 "gnss_correction": {
                     link.name: {
                         "on": self._gnss_on,

@@ -60,7 +60,9 @@ TOUCH_HEIGHT_M = 0.02  # a UAV this close to the deck is on it
 # PX4 SIH's vertical estimate reads slow near the ground: over the last 3 s before contact
 # it said 0.1-0.15 m/s while SIH's truth descended 0.33-0.40 m/s (0.2 m/s asked), so the
 # landing speed leaves room for that under SOFT_VERTICAL_MPS on the truth (0.2 m/s gave
-# 0.37-0.51 m/s true descents over five flights)
+# 0.37-0.51 m/s true descents over five flights). That was EKF2's GNSS-referenced height
+# wandering (+-1 m, its rate +-0.5 m/s); with the barometer's correction (guidance.baro)
+# the true descents at contact were 0.12-0.23 m/s
 FLARE_M = 1.0
 DECK_MARGIN_M = 0.6
 LAND_MPS = 0.15

@@ -217,6 +217,14 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         "unless the vehicles are the emulator",
     )
     p.add_argument(
+        "--baro-correction",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="correct each vehicle's vertical estimate by its barometer (ALTITUDE), calibrated "
+        "on the ground before the arming (docs/formation.md); auto = on unless the vehicles "
+        "are the emulator",
+    )
+    p.add_argument(
         "--envelope-margin",
         type=float,
         default=0.7,
@@ -406,6 +414,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "set_failsafe_hold": args.set_failsafe_hold,
         "keeper": getattr(args, "keeper", "auto"),
         "gnss_correction": getattr(args, "gnss_correction", "auto"),
+        "baro_correction": getattr(args, "baro_correction", "auto"),
         "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)

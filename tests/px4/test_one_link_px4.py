@@ -14,6 +14,7 @@ import socket
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from bridge.links import SharedLink, TrafficSnapshot
@@ -52,10 +53,13 @@ def test_two_px4_through_one_link(
     )  # fmt: skip
     marks: dict[str, TrafficSnapshot] = {}
 
+    t_streams: list[float] = []  # when the streams were set (the t_rx clock)
+
     def log(line: str) -> None:
         print(line)
         if "-> TAKEOFF" in line or "-> GUIDANCE" in line:
             marks["start"] = shared.traffic.snapshot()  # streams set, setpoints flowing
+            t_streams[:] = [time.monotonic()]
         elif "-> HOLD" in line:
             marks.setdefault("end", shared.traffic.snapshot())
 
@@ -94,10 +98,13 @@ def test_two_px4_through_one_link(
     assert int(router_counts["up_frames"].get("1", 0)) > 100, router_counts
     # each vehicle's telemetry went to its own link: two boot clocks, two positions 2 m apart
     last: dict[str, dict] = {}
+    boot_ms: dict[str, list[int]] = {"A": [], "B": []}  # LOCAL_POSITION_NED since the streams
     for line in (tmp_path / "telemetry.jsonl").read_text().splitlines():
         rec = json.loads(line)
         if rec["mavpackettype"] == "LOCAL_POSITION_NED":
             last[rec["vehicle"]] = rec
+            if rec["t_rx"] >= t_streams[0]:
+                boot_ms[rec["vehicle"]].append(int(rec["time_boot_ms"]))
     assert set(last) == {"A", "B"}
     # through the one link: both OFFBOARD, both armed, both climbed to the mission height
     assert "both in OFFBOARD" in texts, texts
@@ -118,14 +125,19 @@ def test_two_px4_through_one_link(
         f"[bytes/s over {traffic['seconds']:.1f} s]: total {total:.0f} "
         f"({100 * total / RADIO_BYTES_PER_S:.0f} % of 57,600 baud); received {got}; sent {sent}"
     )
-    lpn = traffic["received"]["by_type"]["LOCAL_POSITION_NED"]["frames_per_s"]
     spt = traffic["sent"]["by_type"]["SET_POSITION_TARGET_LOCAL_NED"]["frames_per_s"]
     rate = setpoint_rate or cfg.rate_hz
-    # PX4 streams what was asked, per vehicle: at 20 Hz within 20 %; at 100 Hz well above
-    # PX4's default 30 Hz (the request took effect) and never above it, since a loaded
-    # machine keeps neither PX4 nor the socket at 100 Hz (129/s for two in a CI run)
-    low = 1.6 * rate if setpoint_rate else 1.5 * 2 * PX4_DEFAULT_LPN_HZ
-    assert low < lpn < 2.4 * rate, lpn
+    # PX4 streams what was asked, per vehicle, on its own clock (the mean interval of
+    # time_boot_ms, the longest 5 % left out: a loaded machine's stall of a few hundred ms,
+    # which also ended one CI run's guidance on a stale state, does not count; PX4 sends on
+    # a 4 ms tick, 8 and 12 ms for 100 Hz): at 20 Hz within 20 %; at 100 Hz well above
+    # PX4's default 30 Hz (the request took effect) and never above it
+    low = 0.8 * rate if setpoint_rate else 1.5 * PX4_DEFAULT_LPN_HZ
+    for name, stamps in boot_ms.items():
+        assert len(stamps) > 10, (name, len(stamps))
+        gaps = np.sort(np.diff(stamps))
+        lpn = 1000.0 / float(np.mean(gaps[: max(1, int(0.95 * gaps.size))]))
+        assert low < lpn < 1.2 * rate, (name, lpn)
     # the bridge keeps 2 x 20 Hz on any machine; 2 x 100 Hz only when it gets the CPU
     assert (1.6 * rate < spt < 2.2 * rate) if setpoint_rate else spt > 0.2 * rate, spt
     if streams == "minimal":

@@ -1,0 +1,194 @@
+"""A vehicle's vertical estimate corrected by its barometer (beyond the paper).
+
+PX4 EKF2 (v1.16, stock: GNSS is the height reference) lets its altitude estimate wander
+with the GNSS altitude's noise: measured on PX4 SIH, +-0.9 m of height and up to 0.35 m/s
+of vertical velocity error over tens of seconds, while the barometer's altitude change
+since the vehicle stood on the ground followed the true height within 0.08 m (1 sigma, no
+drift over a two-minute flight). A flare judged on the estimate met the ground at the
+descent speed (1.02 m/s true, a CI flight) or at twice the landing speed.
+
+`BaroCorrection` holds the estimate's vertical offsets from the barometer: calibrated at
+rest (`rest`: the barometer's reading and the estimate's down while the vehicle stands on
+the ground, averaged), then at each barometer sample (`update`) the true down is the
+ground's down minus the barometer's climb since then; the offset is the estimate's down
+minus that, low-passed (`tau_s`). The vertical velocity offset compares the estimate's
+down rate with the barometer's over a window (a least-squares slope, centred), low-passed
+(`tau_v_s`). The corrected down is est - offset; a setpoint for a true down d is
+d + offset in the vehicle's own estimate (and a rate likewise). NED down, SI units; no I/O.
+Over a flight of minutes a barometer's weather drift (~0.1 m per minute at worst) is
+below its noise; a long hover would want the GNSS altitude back in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class BaroCorrection:
+    """The slow vertical offsets of a local estimate from the barometer (down, down rate)."""
+
+    tau_s: float = 0.5  # s, low-pass of the height offset (baro noise 0.08 m at 50 Hz)
+    tau_v_s: float = 1.0  # s, low-pass of the vertical velocity offset
+    window_s: float = 1.0  # s, the barometer's slope is fitted over this
+    min_rest: int = 10  # barometer samples at rest before the correction is used
+    gate_m: float = 5.0  # |offset innovation| beyond this is an outlier (a baro fault)
+    sigma_rest_m: float = 0.2  # the estimate's down at rest against the truth (PX4 SIH)
+    sigma_fix_m: float = 0.5  # a GNSS fix's altitude (PX4 SIH: 0.5 m, white)
+    offset: float = 0.0  # m, estimate's down - true down
+    vel_offset: float = 0.0  # m/s, estimate's down rate - true down rate
+    outliers: int = 0
+    samples: int = 0
+    _rest_baro: list[float] = field(default_factory=list)
+    _rest_down: list[float] = field(default_factory=list)
+    _baro0: float | None = None  # m, the barometer at rest
+    _ground: float | None = None  # m, the ground's down in the common frame
+    _t_last: float | None = None
+    _off_init: bool = False
+    _vel_init: bool = False
+    _win: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, true, est vz)
+    _hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=400))
+    _fix_sum: float = 0.0
+    _fix_n: int = 0
+
+    def __post_init__(self) -> None:
+        for n in ("tau_s", "tau_v_s", "window_s", "gate_m"):
+            v = getattr(self, n)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{n}: must be finite and > 0 (got {v!r})")
+        if self.min_rest < 1:
+            raise ValueError(f"min_rest: must be >= 1 (got {self.min_rest!r})")
+
+    @property
+    def calibrated(self) -> bool:
+        """At rest long enough: the ground's down and the barometer's reading there known."""
+        return self._baro0 is not None
+
+    @property
+    def t_last(self) -> float | None:
+        """Time of the last barometer sample taken."""
+        return self._t_last
+
+    @property
+    def ground_down(self) -> float | None:
+        """The ground's down (common frame) under the vehicle's take-off: the estimate's at
+        rest and every GNSS fix's altitude less the barometer's climb, inverse-variance
+        weighted (0.5 m per fix: 100 fixes make it 0.05 m)."""
+        if self._ground is None:
+            return None
+        if self._fix_n == 0:
+            return self._ground
+        w_rest, w_fix = self.sigma_rest_m**-2, self._fix_n * self.sigma_fix_m**-2
+        mean_fix = self._fix_sum / self._fix_n
+        return (w_rest * self._ground + w_fix * mean_fix) / (w_rest + w_fix)
+
+    def fix(self, t: float, fix_down: float) -> bool:
+        """One GNSS fix's altitude as a down (common frame) at time t (s): the ground it
+        says, through the barometer's climb then; False if not used (before the
+        calibration, outside the barometer's recent samples, non-finite, an outlier)."""
+        if self._baro0 is None or not self._hist or not math.isfinite(fix_down):
+            return False
+        ts = [h[0] for h in self._hist]
+        if not ts[0] <= t <= ts[-1]:
+            return False
+        baro = float(np.interp(t, ts, [h[1] for h in self._hist]))
+        g = fix_down + (baro - self._baro0)
+        ground = self.ground_down
+        if ground is not None and abs(g - ground) > self.gate_m:
+            self.outliers += 1
+            return False
+        self._fix_sum += g
+        self._fix_n += 1
+        return True
+
+    def rest(self, baro_alt: float, est_down: float) -> None:
+        """One sample while the vehicle stands on the ground (disarmed): the barometer's
+        altitude (m, up) and the estimate's down in the common frame (m)."""
+        if not (math.isfinite(baro_alt) and math.isfinite(est_down)):
+            self.outliers += 1
+            return
+        self._rest_baro.append(float(baro_alt))
+        self._rest_down.append(float(est_down))
+        if len(self._rest_baro) >= self.min_rest:
+            self._baro0 = float(np.mean(self._rest_baro))
+            self._ground = float(np.mean(self._rest_down))
+
+    def true_down(self, baro_alt: float) -> float | None:
+        """The down the barometer says (common frame), or None before the calibration."""
+        ground = self.ground_down
+        if self._baro0 is None or ground is None:
+            return None
+        return ground - (baro_alt - self._baro0)
+
+    def update(self, t: float, baro_alt: float, est_down: float, est_vz: float) -> bool:
+        """One barometer sample at time t (s) with the estimate's down and down rate at that
+        time; False if not used (before the calibration, repeated, non-finite, outlier)."""
+        true = self.true_down(baro_alt)
+        if true is None or (self._t_last is not None and t <= self._t_last):
+            return False
+        if not all(math.isfinite(x) for x in (t, true, est_down, est_vz)):
+            self.outliers += 1
+            return False
+        dt = 0.0 if self._t_last is None else min(t - self._t_last, 1.0)
+        raw = est_down - true
+        if self._off_init and abs(raw - self.offset) > self.gate_m:
+            self.outliers += 1
+            return False
+        self._t_last = t
+        self.samples += 1
+        self._hist.append((t, float(baro_alt)))
+        if not self._off_init:
+            self.offset, self._off_init = raw, True
+        else:
+            self.offset += (raw - self.offset) * min(1.0, dt / self.tau_s)
+        self._win.append((t, true, est_vz))
+        while self._win and self._win[0][0] < t - self.window_s:
+            self._win.popleft()
+        slope = _slope(self._win)
+        if slope is not None:
+            mid = 0.5 * (self._win[0][0] + t)  # the slope's instant: the window's centre
+            vz_est = float(np.interp(mid, [w[0] for w in self._win], [w[2] for w in self._win]))
+            raw_v = vz_est - slope
+            if not self._vel_init:
+                self.vel_offset, self._vel_init = raw_v, True
+            else:
+                self.vel_offset += (raw_v - self.vel_offset) * min(1.0, dt / self.tau_v_s)
+        return True
+
+    def down(self, est_down: float) -> float:
+        """The corrected down (est - offset)."""
+        return est_down - self.offset
+
+    def down_rate(self, est_vz: float) -> float:
+        return est_vz - self.vel_offset
+
+    def report(self) -> dict[str, float | int | bool | None]:
+        return {
+            "calibrated": self.calibrated,
+            "ground_down_m": self.ground_down,
+            "ground_at_rest_m": self._ground,
+            "gnss_fixes": self._fix_n,
+            "offset_m": self.offset,
+            "vel_offset_mps": self.vel_offset,
+            "samples": self.samples,
+            "outliers": self.outliers,
+        }
+
+
+def _slope(win: deque[tuple[float, float, float]]) -> float | None:
+    """The least-squares slope of the window's true downs against time (m/s); None with
+    fewer than 5 samples."""
+    if len(win) < 5:
+        return None
+    t = np.array([w[0] for w in win])
+    span = t[-1] - t[0]
+    if span <= 0.0:
+        return None
+    y = np.array([w[1] for w in win])
+    tc = t - t.mean()
+    den = float(tc @ tc)
+    return float(tc @ (y - y.mean()) / den) if den > 0.0 else None
