@@ -130,7 +130,10 @@ OBL_ACTIONS = {
 GNSS_HZ = 10.0  # GPS_RAW_INT rate for the GNSS correction
 GNSS_RADIO_HZ = 2.0  # the same over a real radio (minimal streams)
 BARO_HZ = 50.0  # ALTITUDE (the barometer) for guidance.baro; PX4 SIH's baro runs at 50 Hz
-BARO_RADIO_HZ = 5.0  # the same over a real radio (minimal streams)
+# the same over a real radio (minimal streams): 2 x 88 bytes/s, and the correction's
+# filters stretched to match (a 5 s slope, 2-3 s low-passes; EKF2's wander is ~30 s)
+BARO_RADIO_HZ = 1.0
+RADIO_BARO = {"window_s": 5.0, "tau_s": 2.0, "tau_v_s": 3.0, "min_rest": 3}
 
 
 @dataclass
@@ -263,8 +266,9 @@ class Mission:
         self._gnss_on = cfg.gnss_correction != "off" and not cfg.lockstep
         # each vehicle's vertical estimate corrected by its barometer (guidance.baro),
         # calibrated while the vehicles stand on the ground before the arming
-        self.baro = {link.name: BaroCorrection() for link in self.links}
-        self._baro_on = cfg.baro_correction != "off" and not cfg.lockstep
+        radio = RADIO_BARO if cfg.streams == "minimal" else {}
+        self.baro = {link.name: BaroCorrection(**radio) for link in self.links}
+        self._baro_on = cfg.baro_correction != "off"
         self._baro_rest = True
         self._baro_used: dict[str, float] = {link.name: -math.inf for link in self.links}
         self._baro_fix: dict[str, float] = {link.name: -math.inf for link in self.links}
@@ -900,7 +904,6 @@ class Mission:
         return make(self.a, p_a), make(self.b, p_b)
 
     def _arm(self) -> None:
-        self._baro_close_rest()
         self.standing = self._hover_builders()
         t0 = self.now_s()
         while self.now_s() - t0 < 1.0:  # PX4: setpoints must stream before OFFBOARD
@@ -912,6 +915,7 @@ class Mission:
             if res is not Result.SUCCESS:
                 raise SafetyStop(f"{link.name}: OFFBOARD refused ({res.value})" + _why(link))
         self._event("both in OFFBOARD")
+        self._baro_close_rest()  # still disarmed on the ground until here
         for link in self.links:
             res = link.arm(tick=self._stream)
             if res is not Result.SUCCESS:

@@ -526,7 +526,8 @@ class Endpoint:
 
     def _gps_raw(self, t_us: int) -> Any:
         node = self.node
-        p, v = node.estimate()
+        # the receiver's fix is the truth, whatever the estimate (its drift fault) says
+        p, v = node.pos_local(), node.estimate()[1]
         lat, lon = geo.reproject(node.origin, p[0], p[1])
         alt = node.origin.alt_m - p[2]
         vel = math.hypot(v[0], v[1])
@@ -547,7 +548,10 @@ class Endpoint:
         amsl = node.origin.alt_m - p[2]
         rel = amsl - node.home_global[2]
         clearance = node.height_above_ground()
-        return self.mav.altitude_encode(t_us, amsl, amsl, -p[2], rel, math.nan, clearance)
+        # altitude_monotonic is the barometer, as PX4 sends it: the true altitude, whatever
+        # the estimate (its drift fault) says (guidance.baro corrects the estimate by it)
+        baro = node.origin.alt_m - node.pos_local()[2]
+        return self.mav.altitude_encode(t_us, baro, amsl, -p[2], rel, math.nan, clearance)
 
     def _home(self, t_us: int) -> Any:
         node = self.node

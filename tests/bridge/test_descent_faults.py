@@ -157,3 +157,42 @@ def test_the_payload_rides_the_moving_deck_after_touchdown(tmp_path) -> None:
         assert off < 1.0 + 0.25, (i, off)
         # at the deck's velocity of the last step (it accelerates: M1 turns)
         assert math.hypot(tr.vel[0] - vel[0], tr.vel[1] - vel[1]) < 0.05
+
+
+def _vertical_drift_from_takeoff(emu, record) -> bool:
+    """A's altitude estimate reads high, drifting 0.04 m/s from the take-off on (PX4 SIH's
+    EKF2 read up to 1.3 m high); its barometer (ALTITUDE) does not."""
+    if emu.truth(0).on_ground:
+        return False
+    record["t_s"] = emu.time_ms / 1000.0
+    emu.set_position_drift(0, (0.0, 0.0, -0.04))
+    return True
+
+
+@pytest.mark.parametrize("baro", ["on", "off"])
+def test_a_drifting_altitude_estimate_lands_softly_on_the_barometer(tmp_path, baro) -> None:
+    """From the ground (the barometer calibrated at rest): with the correction the flare
+    starts where the truth is 1 m above the deck and both vehicles land softly on the
+    emulator's truth; without it A believes itself metres higher than it is and meets the
+    deck at the descent speed, a hard landing."""
+    case = case_of("scenarios/paper-stationary.toml", "thetaL-90")
+    fl = fly_in_process(
+        case, tmp_path, airborne=False, end="land", inject=_vertical_drift_from_takeoff,
+        baro_correction=baro,
+    )  # fmt: skip
+    s = fl.outcome.summary
+    assert "t_s" in fl.injected
+    drift_m = 0.04 * (fl.emu.time_ms / 1000.0 - fl.injected["t_s"])
+    assert drift_m > 1.6, drift_m  # beyond the flare's 1 m and the deck margin's 0.6 m
+    if baro == "off":
+        assert s["hard_landing"] or not fl.outcome.delivered, s["touchdown"]
+        return
+    b = s["baro_correction"]["A"]
+    assert b["on"] and b["calibrated"], b
+    assert b["offset_m"] == pytest.approx(-drift_m, abs=0.15), b
+    assert fl.outcome.state == "DONE" and fl.outcome.delivered, fl.outcome.reason
+    td = s["touchdown"]
+    assert not s["hard_landing"] and td["soft"], td
+    for i in (0, 1):
+        tr = fl.emu.truth(i)
+        assert tr.on_ground and not tr.armed, (i, tr)
