@@ -663,6 +663,12 @@ class Mission:
             hist, corr = link.kin_history, self.baro[link.name]
             if link.origin is None or len(hist) < 2 or not link.baro:
                 continue
+            newest_fix = link.gnss_fixes[-1].t_s if link.gnss_fixes else -math.inf
+            if (
+                link.baro[-1][0] <= self._baro_used[link.name]
+                and newest_fix <= self._baro_fix[link.name]
+            ):
+                continue  # nothing new (the hot path: called every cycle)
             h = np.asarray(hist)
             for t, alt in link.baro:
                 if t <= self._baro_used[link.name]:

@@ -46,6 +46,19 @@ def _wait_listening(port: int, proc: subprocess.Popen, timeout: float = 20.0) ->
     pytest.fail(f"rerun server not listening on 127.0.0.1:{port} after {timeout} s")
 
 
+def _wait_group_gone(pgid: int, timeout: float = 20.0) -> None:
+    """Every process of the server's group has exited (else SIGKILL, then fail)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.killpg(pgid, signal.SIGKILL)
+    pytest.fail(f"rerun server's process group {pgid} still running {timeout} s after SIGINT")
+
+
 def _rows(path: Path) -> dict[str, int]:
     rows: dict[str, int] = {}
     for chunk in RrdReader(path).stream():
@@ -72,7 +85,7 @@ def test_connect_streams_the_engagement_to_a_real_server(tmp_path: Path) -> None
     server = subprocess.Popen(
         [str(RERUN), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port),
          "--save", str(received)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
     )  # fmt: skip
     try:
         _wait_listening(port, server)
@@ -85,12 +98,15 @@ def test_connect_streams_the_engagement_to_a_real_server(tmp_path: Path) -> None
         )  # fmt: skip
         assert demo.returncode == 0, demo.stdout + demo.stderr
     finally:
-        server.send_signal(signal.SIGINT)  # the server finishes writing --save, then exits
+        # `rerun` beside the interpreter is a wrapper that runs the rerun_cli binary as its
+        # child: signal the whole group, or the binary outlives the test (it did, saving)
+        os.killpg(server.pid, signal.SIGINT)  # it finishes writing --save, then exits
         try:
             server.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, signal.SIGKILL)
             server.wait()
+        _wait_group_gone(server.pid)
     got = _rows(received)
     rrds = sorted(out.rglob("engagement.rrd"))
     assert len(rrds) == 1, rrds

@@ -6,6 +6,7 @@ truth. Figures and method: docs/px4-calibration.md."""
 from __future__ import annotations
 
 import math
+import threading
 
 from sim_autopilot.calibration import compare, emulator_params, fly_px4, replay
 
@@ -44,6 +45,8 @@ def test_emulator_predicts_px4(px4_factory) -> None:
         f"{n}: model {m.rms_m:.2f} m, prediction {p.rms_m:.2f} m ({why})"
         for n, (m, p, why) in rows.items()
     )
+    print(f"calibration against PX4 (threads in this process: {threading.active_count()}):")
+    print(table)
     for name, (model, plain, _) in rows.items():
         loose = max(1.0, LOOSE_FRACTION * model.px4_travel_m)
         assert model.rms_m < MODEL_RMS_M, f"{name}\n{table}"
