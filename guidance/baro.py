@@ -13,10 +13,13 @@ the ground, averaged), then at each barometer sample (`update`) the true down is
 ground's down minus the barometer's climb since then; the offset is the estimate's down
 minus that, low-passed (`tau_s`). The vertical velocity offset compares the estimate's
 down rate with the barometer's over a window (a least-squares slope, centred), low-passed
-(`tau_v_s`). The corrected down is est - offset; a setpoint for a true down d is
-d + offset in the vehicle's own estimate (and a rate likewise). NED down, SI units; no I/O.
-Over a flight of minutes a barometer's weather drift (~0.1 m per minute at worst) is
-below its noise; a long hover would want the GNSS altitude back in.
+(`tau_v_s`). Each GNSS fix's altitude (`fix`) less the barometer's climb at its time is
+one more measurement of the ground, weighted against the estimate at rest (the estimate
+standing on the ground was 0.1-0.2 m off; 100 fixes of 0.5 m make 0.05 m). The corrected
+down is est - offset; a setpoint for a true down d is d + offset in the vehicle's own
+estimate (and a rate likewise). NED down, SI units; no I/O. Over a flight of minutes a
+barometer's weather drift (~0.1 m per minute at worst) is below its noise; over a long
+hover it would bias the ground's average, which nothing here detects.
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ class BaroCorrection:
     _fix_n: int = 0
 
     def __post_init__(self) -> None:
-        for n in ("tau_s", "tau_v_s", "window_s", "gate_m"):
+        for n in ("tau_s", "tau_v_s", "window_s", "gate_m", "sigma_rest_m", "sigma_fix_m"):
             v = getattr(self, n)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{n}: must be finite and > 0 (got {v!r})")
