@@ -90,6 +90,10 @@ class MissionConfig:
     # correct each vehicle's vertical estimate by its barometer (guidance.baro), calibrated
     # on the ground before the arming; "auto" as gnss_correction
     baro_correction: str = "auto"
+    # fly the mission first in the reference simulator at the vehicles' limits and refuse
+    # it before the arming unless it delivers well within its time-out (guidance.rehearsal);
+    # "auto": on unless the vehicles are the project's emulator (that flight is itself one)
+    rehearsal: str = "auto"
     # real time: a cycle starts when the newest positions of both vehicles have arrived
     # ("telemetry"; rate-capped at twice rate_hz, the tick 1.5 periods late as fallback) or
     # on the clock's tick ("tick"); lockstep and a lowered setpoint rate always tick
@@ -146,7 +150,7 @@ class MissionConfig:
             raise ValueError(f"trigger: must be one of {TRIGGERS} (got {self.trigger!r})")
         if self.streams not in ("all", "minimal"):
             raise ValueError(f"streams: must be 'all' or 'minimal' (got {self.streams!r})")
-        for name in ("keeper", "gnss_correction", "baro_correction"):
+        for name in ("keeper", "gnss_correction", "baro_correction", "rehearsal"):
             v = getattr(self, name)
             if v not in ("auto", "on", "off"):
                 raise ValueError(f"{name}: must be 'auto', 'on' or 'off' (got {v!r})")

@@ -42,6 +42,7 @@ import contextlib
 import json
 import math
 import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -106,6 +107,7 @@ from guidance.latency import (
     predict,
     predict_platform,
 )
+from guidance.rehearsal import Rehearsal, rehearse
 
 __all__ = ["Mission", "MissionConfig", "Outcome", "SafetyStop"]
 
@@ -253,6 +255,7 @@ class Mission:
         self.params_read: dict[str, float | None] = {}
         self.streams: dict[str, dict[str, str]] = {}
         self._last_pair_s = -math.inf
+        self._t_sent: float | None = None  # monotonic time of this cycle's setpoint pair
         self._held_pair: tuple[Any, Any] | None = None
         self._sampled: dict[str, Any] = {}  # lockstep radio: the sample in use per vehicle
         self._takeoff_xy: tuple[np.ndarray, np.ndarray] | None = None
@@ -274,6 +277,7 @@ class Mission:
         self._baro_fix: dict[str, float] = {link.name: -math.inf for link in self.links}
         self._emulator = False  # the vehicles answered SIM_KDV (the project's emulator)
         self.envelope_fit: dict[str, Any] = {}
+        self.rehearsal: Rehearsal | None = None  # the mission flown first in the reference sim
         for link in self.links:
             link.on_message = self._telemetry
             link.clock_ns = self.clock_ns
@@ -788,10 +792,44 @@ class Mission:
         )
         if cfg.check_params:
             self._check_limits()
+        self._rehearse()
         # formation keeping (guidance.keeper): "auto" is on unless the vehicles are the
         # project's emulator (exact estimates; its rigid payload would only feel the force)
         self.cycle.keeper_on = cfg.keeper == "on" or (cfg.keeper == "auto" and not self._emulator)
         self._goto(st.ARM, "preflight_passed", "preflight passed")
+
+    def _rehearse(self) -> None:
+        """The mission flown first in the reference simulator at the limits the vehicles
+        will fly (guidance.rehearsal); refused before the arming when it does not deliver
+        well within its time-out. "auto": for vehicles whose parameters were read and are
+        not the project's emulator (a flight on it is itself the rehearsal). The links are
+        served meanwhile."""
+        cfg = self.cfg
+        known_real = cfg.check_params and not self._emulator
+        if cfg.rehearsal == "off" or (cfg.rehearsal == "auto" and not known_real):
+            return
+        t_max = cfg.t_max_s if cfg.t_max_s is not None else self.case.sim.t_max
+        box: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                box["result"] = rehearse(self.case, t_budget_s=t_max)
+            except Exception as exc:  # reported below, never lost in the thread
+                box["error"] = exc
+
+        worker = threading.Thread(target=work, name="rehearsal", daemon=True)
+        worker.start()
+        while worker.is_alive():
+            self._check_signal()
+            self._stream()
+            worker.join(0.02)
+        if "error" in box:
+            raise SafetyStop(f"preflight: rehearsal failed: {box['error']!r}")
+        self.rehearsal = box["result"]
+        why = self.rehearsal.refusal()
+        if why is not None:
+            raise SafetyStop(f"preflight: {why} (--rehearsal off flies it anyway)")
+        self._event(self.rehearsal.text())
 
     def _drag(self, link: AutopilotLink) -> tuple[float, str]:
         """The vehicle's linear drag over mass (1/s) and where it came from.
@@ -1064,10 +1102,12 @@ class Mission:
                 self._takeoff_cycle(pa, pb, target_down, va, vb)
             elif self.state in st.GUIDED:
                 t0 = time.perf_counter()
+                self._t_sent = None
                 self._guided_cycle(m, target_down)
                 self.timing["compute_s"].append(time.perf_counter() - t0)
-                rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
-                self.timing["latency_s"].append(time.monotonic() - rx)
+                if self._t_sent is not None:  # from the newer position sample to the send
+                    rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
+                    self.timing["latency_s"].append(self._t_sent - rx)
                 self.timing["jitter_s"].append(jitter)
                 if self.t_engage_s is not None:
                     _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
@@ -1147,6 +1187,7 @@ class Mission:
         for link, s in ((self.a, sp_a), (self.b, sp_b)):
             if not self._send(link, s):
                 raise SafetyStop(f"{link.name}: setpoint not finite, not sent")
+        self._t_sent = time.monotonic()  # telemetry-to-setpoint ends here, not after logging
 
     def _takeoff_cycle(
         self,
@@ -1531,6 +1572,7 @@ class Mission:
                 "go_arounds": self.tgate.go_arounds,
                 "latency": self.latency_summary(),
                 "envelope_fit": self.envelope_fit,
+                "rehearsal": self.rehearsal.as_dict() if self.rehearsal is not None else None,
                 "formation_keeper": {"on": self.cycle.keeper_on, **self.cycle.keeper_info}
                 if self.cfg.setpoint_mode == "track"
                 else None,

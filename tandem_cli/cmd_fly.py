@@ -225,6 +225,14 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         "are the emulator",
     )
     p.add_argument(
+        "--rehearsal",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="fly the mission first in the reference simulator at the vehicles' limits and "
+        "refuse it unless it delivers within 0.7 of its time-out (guidance.rehearsal); auto "
+        "= on unless the vehicles are the emulator",
+    )
+    p.add_argument(
         "--envelope-margin",
         type=float,
         default=0.7,
@@ -415,6 +423,7 @@ def mission_config(args: argparse.Namespace, case: Case, **over: Any) -> Mission
         "keeper": getattr(args, "keeper", "auto"),
         "gnss_correction": getattr(args, "gnss_correction", "auto"),
         "baro_correction": getattr(args, "baro_correction", "auto"),
+        "rehearsal": getattr(args, "rehearsal", "auto"),
         "envelope_margin": getattr(args, "envelope_margin", 0.7),
     }
     kw.update(over)

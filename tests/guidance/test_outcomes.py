@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from guidance.engagement import wrap
+from guidance.rehearsal import DEFAULT_MARGIN
 from guidance.scenarios import load_scenario
 from guidance.sim import SimResult, simulate_batch
 
@@ -114,11 +115,14 @@ def test_maneuvering_bound_corrected_for_the_disturbance(runs: Runs) -> None:
 
 @pytest.mark.parametrize("name", ["px4-stationary", "px4-maneuvering"])
 def test_stock_px4_limit_scenarios_land_softly(name: str) -> None:
-    """The stock-PX4-limit scenarios (12 m/s, 5 m/s^2) meet docs/simulation.md's tolerances."""
+    """The scenarios for stock PX4 SIH vehicles meet docs/simulation.md's tolerances, within
+    the limits PX4 allows, and deliver early enough for the preflight's rehearsal
+    (guidance.rehearsal: within 0.7 of the time-out)."""
     sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml")
     for res in simulate_batch(list(sc.cases)):
         s = res.summary
         assert s["landed"] and s["soft"], s["case"]
+        assert s["t_land_s"] <= DEFAULT_MARGIN * sc.case(s["case"]).sim.t_max, s["case"]
         assert abs(s["landing_angle_error_deg"]) < 1.0, s["case"]
         assert abs(s["link_error_deg"]) < 1.0, s["case"]
         assert max(max(s["peak_accel_mps2"][w]) for w in ("A", "B")) <= 5.0 + 1e-9
