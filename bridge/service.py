@@ -252,6 +252,7 @@ class Mission:
         self._tlog: TextIO = open(out / "telemetry.jsonl", "w", encoding="utf-8", buffering=1 << 20)  # noqa: SIM115
         self._elog: TextIO = open(out / "events.jsonl", "w", encoding="utf-8", buffering=1)  # noqa: SIM115
         self._tlog_n = 0
+        self._tlog_pending: list[tuple[str, float, Any]] = []  # (vehicle, t_rx, message)
         self.params_read: dict[str, float | None] = {}
         self.streams: dict[str, dict[str, str]] = {}
         self._last_pair_s = -math.inf
@@ -298,13 +299,21 @@ class Mission:
     # ------------------------------------------------------------------ logging
 
     def _telemetry(self, name: str, msg: Any) -> None:
-        mtype = msg.get_type()
-        if mtype in ("ATTITUDE", "ALTITUDE", "TIMESYNC", "SYS_STATUS"):
+        """Kept for the telemetry log, written at the cycle's end (`_flush_tlog`): the
+        encoding is off the path from the vehicles' positions to the setpoints."""
+        if msg.get_type() in ("ATTITUDE", "ALTITUDE", "TIMESYNC", "SYS_STATUS"):
             return
-        d = msg.to_dict()
-        d["vehicle"], d["t_rx"] = name, time.monotonic()
-        self._tlog.write(json.dumps(d, default=str) + "\n")
-        self._tlog_n += 1
+        self._tlog_pending.append((name, time.monotonic(), msg))
+
+    def _flush_tlog(self) -> None:
+        """The kept messages as JSON lines, whole lines on disk (a crash loses none)."""
+        pending, self._tlog_pending = self._tlog_pending, []
+        for name, t_rx, msg in pending:
+            d = msg.to_dict()
+            d["vehicle"], d["t_rx"] = name, t_rx
+            self._tlog.write(json.dumps(d, default=str) + "\n")
+        self._tlog_n += len(pending)
+        self._tlog.flush()
 
     def _event(self, text: str, level: str = "INFO") -> None:
         t = self.now_s()
@@ -450,7 +459,7 @@ class Mission:
             link.send_heartbeat()
         self._update_gnss()  # no fix is skipped while a verb waits
         self._update_baro()
-        self._tlog.flush()
+        self._flush_tlog()
         if all(link.sysid is not None for link in self.links):
             self._timesync()
         if self.standing is None:
@@ -1113,7 +1122,7 @@ class Mission:
                     _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
             elif self.state == st.LAND:
                 self._land_cycle(pa, va, pb, vb)
-            self._tlog.flush()
+            self._flush_tlog()
             timer.lap("telemetry_log")
             if cfg.lockstep:  # the next step's clock now: its platform state comes back
                 # while the emulator steps, not after (one round trip per cycle saved)
@@ -1613,6 +1622,7 @@ class Mission:
                 "events": self.events,
             }
         )
+        self._flush_tlog()
         self._tlog.close()
         self._elog.close()
         write_json(self.out / "summary.json", summary)
