@@ -66,6 +66,7 @@ class Commander:
         self.terminated = False
         self.ready = True
         self.setpoint: Setpoint | None = None
+        self.px4_land_detector = False  # fault: the land detector as PX4's (_detector_blind)
         self.setpoint_us: int | None = None
         self.home = list(home_local)
         self.on_ground = True
@@ -93,7 +94,7 @@ class Commander:
         return STATE_ACTIVE if self.armed else STATE_STANDBY
 
     def landed_state(self) -> int:
-        if self.on_ground:
+        if self.on_ground and not self._detector_blind():
             return ON_GROUND
         if self.armed and self.mode == TAKEOFF:
             return LANDED_TAKEOFF
@@ -137,10 +138,20 @@ class Commander:
         self.changed = True
         return ACCEPTED
 
+    def _detector_blind(self) -> bool:
+        """Fault `px4_land_detector`: armed on the ground, PX4's land detector reports
+        ground contact only while the setpoint asks a descent of at least 0.9
+        MPC_LAND_SPEED (measured on PX4 SIH: pressed by a position alone it stays "in
+        air" and refuses the disarm)."""
+        if not (self.px4_land_detector and self.armed):
+            return False
+        vz = self.setpoint.vel[2] if self.setpoint is not None else None
+        return vz is None or vz < 0.9 * self.params["MPC_LAND_SPEED"]
+
     def disarm(self, forced: bool) -> int:
         if not self.armed:
             return ACCEPTED
-        if not self.on_ground and not forced:
+        if (not self.on_ground or self._detector_blind()) and not forced:
             return TEMPORARILY_REJECTED
         self._disarm()
         return ACCEPTED
@@ -225,12 +236,12 @@ class Commander:
             self.has_flown = True
         if self.mode == OFFBOARD and not self.offboard_available(t_us):
             self._offboard_lost()
-        if self.armed and on_ground:
+        if self.armed and on_ground and not self._detector_blind():  # PX4: landed -> auto-disarm
             self.landed_us += round(dt * 1e6)
             limit = self.params["COM_DISARM_LAND" if self.has_flown else "COM_DISARM_PRFLT"]
             if limit > 0 and self.landed_us >= limit * 1e6:
                 self._disarm()
-        elif not on_ground:
+        else:
             self.landed_us = 0
         if not self.armed:
             return None

@@ -350,6 +350,22 @@ class Emulator:
         with self._lock:
             self.nodes[i].drift_rate = tuple(float(x) for x in rate_ned)  # type: ignore[assignment]
 
+    def set_velocity_bias(self, i: int, bias_ned: tuple[float, float, float]) -> None:
+        """Fault: vehicle i's velocity estimate reads the truth plus bias_ned [m/s] (PX4
+        SIH's EKF2 read a descent of 0.1-0.26 m/s for 10 s on the ground, its altitude
+        standing within 0.2 m); its own velocity control acts on it, as PX4's would."""
+        if len(bias_ned) != 3 or not all(math.isfinite(x) for x in bias_ned):
+            raise ValueError("bias_ned: must be 3 finite numbers")
+        with self._lock:
+            self.nodes[i].vel_bias = tuple(float(x) for x in bias_ned)  # type: ignore[assignment]
+
+    def set_px4_land_detector(self, i: int, on: bool = True) -> None:
+        """Fault: vehicle i's land detector as PX4's: armed on the ground it reports
+        contact (and accepts a disarm) only while the setpoint asks a descent of at least
+        0.9 MPC_LAND_SPEED (`Commander._detector_blind`)."""
+        with self._lock:
+            self.nodes[i].commander.px4_land_detector = bool(on)
+
     def set_disturbance(self, i: int, accel_ned: tuple[float, float, float]) -> None:
         """Fault: a constant external acceleration on vehicle i (wind gust) [m/s^2]."""
         if len(accel_ned) != 3 or not all(math.isfinite(x) for x in accel_ned):

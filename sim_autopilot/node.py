@@ -35,6 +35,7 @@ class Node:
         self.targets: Targets | None = None
         self.drift_rate = (0.0, 0.0, 0.0)
         self.drift = [0.0, 0.0, 0.0]
+        self.vel_bias = (0.0, 0.0, 0.0)  # fault: the velocity estimate's error [m/s]
         self.disturbance = [0.0, 0.0, 0.0]
         self.got_setpoint = False
 
@@ -49,7 +50,8 @@ class Node:
     def estimate(self) -> tuple[list[float], list[float]]:
         """The autopilot's position / velocity estimate in its local frame."""
         p = self.pos_local()
-        return [p[k] + self.drift[k] for k in range(3)], list(self.world.v[self.index])
+        v = self.world.v[self.index]
+        return [p[k] + self.drift[k] for k in range(3)], [v[k] + self.vel_bias[k] for k in range(3)]
 
     def height_above_ground(self) -> float:
         return self.world.ground_z - self.world.p[self.index][2]

@@ -67,6 +67,7 @@ def fly_in_process(
     bridge_keys: tuple[bytes | None, bytes | None] = (None, None),
     require_signing: bool = False,
     netem: Any = None,
+    on_event: Callable[[Emulator, str], None] | None = None,
     **mission: Any,
 ) -> Flight:
     """One lockstep mission against an in-process emulator and platform publisher.
@@ -75,6 +76,8 @@ def fly_in_process(
     `platform_inject(emu, publisher, record)` likewise, with the platform publisher.
     `one_link`: both vehicles on one emulator port, the bridge on one `SharedLink` asking
     for `sysids`. `vehicle_keys`/`bridge_keys`: each side's signing key per vehicle.
+    `on_event(emu, line)` is called with every line the mission prints, in the mission's
+    own thread before its next cycle (a fault injected at a state transition, exactly).
     """
     pa, pb = free_port(), free_port()
     zp = free_port(__import__("socket").SOCK_STREAM)
@@ -173,7 +176,8 @@ def fly_in_process(
         **{"end": "hold", "altitude_m": 5.0, **mission},
     )
     try:
-        m = Mission(cfg, *links, feed, out, None, SimClock(bridge_session), log=lambda s: None)
+        log = (lambda s: None) if on_event is None else partial(on_event, emu)
+        m = Mission(cfg, *links, feed, out, None, SimClock(bridge_session), log=log)
         outcome = m.run()
     finally:
         stop.set()

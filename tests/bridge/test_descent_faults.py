@@ -196,3 +196,36 @@ def test_a_drifting_altitude_estimate_lands_softly_on_the_barometer(tmp_path, ba
     for i in (0, 1):
         tr = fl.emu.truth(i)
         assert tr.on_ground and not tr.armed, (i, tr)
+
+
+def test_a_vehicle_whose_estimate_reads_a_descent_on_the_deck_settles_after_six_seconds(
+    tmp_path,
+) -> None:
+    """On PX4 SIH a vehicle standing on the ground read a descent of 0.1-0.26 m/s for 10 s,
+    its altitude creeping, while PX4's land detector said "in air" (it sees contact only
+    under a descent setpoint of 0.9 MPC_LAND_SPEED): neither "stopped descending" nor
+    "crept" fired and the landing's 30 s ran out. From the moment the mission lands, A's
+    estimate does the same here (0.15 m/s of descent read, 0.04 m/s of creep: 0.06 m per
+    1.5 s, over the crept rule's 0.05 m). SETTLE_MAX_S settles it, and the press that
+    follows makes the land detector see the ground: both disarm on the deck."""
+    from bridge.terminal import SETTLE_MAX_S
+
+    def on_event(emu, line: str) -> None:
+        if "-> LAND" in line and "t_s" not in injected:
+            injected["t_s"] = emu.time_ms / 1000.0
+            emu.set_velocity_bias(0, (0.0, 0.0, 0.15))
+            emu.set_position_drift(0, (0.0, 0.0, 0.04))
+            emu.set_px4_land_detector(0)
+
+    injected: dict[str, float] = {}
+    case = case_of("scenarios/paper-stationary.toml", "thetaL-90")
+    fl = fly_in_process(case, tmp_path, end="land", on_event=on_event)
+    assert "t_s" in injected, "never reached LAND"
+    assert fl.outcome.state == "DONE" and fl.outcome.delivered, fl.outcome.reason
+    settled = [e for e in fl.outcome.summary["events"] if "A: settled on the deck" in e["text"]]
+    assert len(settled) == 1 and "pushed" in settled[0]["text"], settled
+    waited = settled[0]["t_s"] - injected["t_s"]
+    assert SETTLE_MAX_S - 0.05 <= waited < SETTLE_MAX_S + 1.0, waited
+    for i in (0, 1):
+        tr = fl.emu.truth(i)
+        assert tr.on_ground and not tr.armed, (i, tr)
