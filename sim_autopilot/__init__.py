@@ -30,6 +30,9 @@ Fault injection (thread-safe, take effect at the next step):
     emu.set_telemetry(i, False)             # vehicle i goes silent (sends nothing)
     emu.set_commands(i, False)              # vehicle i ignores everything it receives
     emu.set_position_drift(i, (vn, ve, vd)) # its position estimate drifts [m/s]
+    emu.set_velocity_bias(i, (vn, ve, vd))  # its velocity estimate reads this much off [m/s]
+    emu.set_px4_land_detector(i)            # ground contact (and a disarm) only under a
+                                            # descent setpoint >= 0.9 MPC_LAND_SPEED, as PX4
     emu.set_disturbance(i, (an, ae, ad))    # external acceleration on it [m/s^2]
     emu.set_ready(i, False)                 # pre-arm checks fail: ARM refused unless forced
 
