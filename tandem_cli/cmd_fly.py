@@ -523,7 +523,8 @@ def report(outcome: Outcome, out: Path) -> str:
         )
     if s.get("safety"):
         lines.append(f"  safety             {s['safety'].get('reason')}")
-    lines.append(f"  recording          {out / 'engagement.rrd'}")
+    rrd = out / "engagement.rrd"
+    lines.append(f"  recording          {rrd if rrd.exists() else 'none written'}")
     lines.append(f"  summary            {out / 'summary.json'}")
     return "\n".join(lines)
 
