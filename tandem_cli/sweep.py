@@ -50,8 +50,10 @@ option. The cost: a cell with jitter runs at real-time pace, a lossy cell pays o
 
 from __future__ import annotations
 
+import errno
 import json
 import math
+import shutil
 import socket
 import time
 from collections.abc import Callable, Iterable
@@ -319,13 +321,29 @@ def run_one(
     }
 
 
+PORT_TRIES = 3  # a free port taken by a parallel job between `free_port` and the bind
+
+
 def _job(args: tuple[str, str, Cell, int, str, Flight]) -> dict[str, Any]:
     scenario, case_name, cell, seed, out, flight = args
-    try:
-        return run_one(scenario, case_name, cell, seed, Path(out), flight)
-    except Exception as exc:  # one broken cell must not lose the others
-        return {**asdict(cell), "case": case_name, "seed": seed, "result": "failed",
-                "reason": f"sweep: {type(exc).__name__}: {exc}"}  # fmt: skip
+    for attempt in range(1, PORT_TRIES + 1):
+        try:
+            row = run_one(scenario, case_name, cell, seed, Path(out), flight)
+            return {**row, "port_retries": attempt - 1} if attempt > 1 else row
+        except OSError as exc:
+            # the ports are bound before anything flies: the mission is flown again from
+            # scratch, same seed (a sweep measured one such collision in 41 runs)
+            if exc.errno != errno.EADDRINUSE or attempt == PORT_TRIES:
+                return _failed(cell, case_name, seed, exc)
+            shutil.rmtree(out, ignore_errors=True)
+        except Exception as exc:  # one broken cell must not lose the others
+            return _failed(cell, case_name, seed, exc)
+    raise AssertionError("unreachable")
+
+
+def _failed(cell: Cell, case_name: str, seed: int, exc: Exception) -> dict[str, Any]:
+    return {**asdict(cell), "case": case_name, "seed": seed, "result": "failed",
+            "reason": f"sweep: {type(exc).__name__}: {exc}"}  # fmt: skip
 
 
 def run_sweep(

@@ -119,3 +119,42 @@ def test_ci_sweep_delivers_at_the_target_and_ends_safely(tmp_path) -> None:
     assert lo <= cells[2]["rate"] <= hi and not math.isnan(lo)
     assert "| 10% | 50 | off | M1 | 1 |" in paths["cells"].read_text()
     assert paths["png"].stat().st_size > 10_000
+
+
+def test_a_port_taken_by_a_parallel_job_flies_the_mission_again(monkeypatch, tmp_path) -> None:
+    """`free_port` returns a port another job may bind first (a sweep lost one run of 41
+    to 'Address already in use'): the mission is flown again from a clean directory; any
+    other error, or the collision every time, is reported as the run's failure."""
+    import errno
+
+    import tandem_cli.sweep as sw
+
+    cell = sw.Cell(0.1, 0.0, True)
+    out = tmp_path / "run"
+    calls: list[int] = []
+    leftovers: list[bool] = []  # did a try find the one before it's files?
+
+    def flaky(scenario, case_name, c, seed, d, flight, fail=(errno.EADDRINUSE,)):
+        calls.append(seed)
+        leftovers.append((d / "partial.txt").exists())
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "partial.txt").write_text("from a try that did not fly")
+        if len(calls) <= len(fail):
+            raise OSError(fail[len(calls) - 1], "Address already in use")
+        return {"case": case_name, "seed": seed, "result": "delivered"}
+
+    monkeypatch.setattr(sw, "run_one", flaky)
+    row = sw._job(("s.toml", "M1", cell, 7, str(out), sw.RADIO))
+    assert row["result"] == "delivered" and row["port_retries"] == 1 and calls == [7, 7]
+    assert leftovers == [False, False]  # flown again from a clean directory
+
+    calls.clear()
+    monkeypatch.setattr(sw, "run_one", lambda *a: flaky(*a, fail=(errno.EADDRINUSE,) * 9))
+    row = sw._job(("s.toml", "M1", cell, 7, str(out), sw.RADIO))
+    assert row["result"] == "failed" and "Address already in use" in row["reason"]
+    assert len(calls) == sw.PORT_TRIES
+
+    calls.clear()
+    monkeypatch.setattr(sw, "run_one", lambda *a: flaky(*a, fail=(errno.EACCES,)))
+    row = sw._job(("s.toml", "M1", cell, 7, str(out), sw.RADIO))
+    assert row["result"] == "failed" and len(calls) == 1  # not a collision: not retried
