@@ -42,12 +42,14 @@ def test_demo_px4_flies_into_guidance_and_stops_everything(
     px4_install, px4_instances, tmp_path
 ) -> None:
     base = px4_instances[0]
-    # a short guidance phase (--t-max) ends the flight in a hold; the looser link,
-    # telemetry and platform-age bounds keep a loaded machine from ending it earlier (this tests the
-    # harness, not formation keeping)
+    # a short guidance phase (--t-max) ends the flight in a hold (a mission the preflight's
+    # rehearsal would refuse: it is off); the looser link, telemetry and platform-age
+    # bounds keep a loaded machine from ending it earlier (this tests the harness, not
+    # formation keeping)
     args = build_parser().parse_args(
         ["demo", "--px4", str(px4_install.root), "--px4-instance-base", str(base),
-         "--t-max", "3", "--link-tolerance", "1.5", "--telemetry-timeout", "1.0",
+         "--t-max", "3", "--rehearsal", "off", "--link-tolerance", "1.5",
+         "--telemetry-timeout", "1.0",
          "--platform-timeout", "1.0",
          "--no-rrd", "--out", str(tmp_path)]
     )  # fmt: skip

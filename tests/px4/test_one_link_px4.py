@@ -48,6 +48,7 @@ def test_two_px4_through_one_link(
     feed = PlatformFeed(bridge_session)
     cfg = MissionConfig(
         case=case, lockstep=False, end="hold", altitude_m=4.0, t_max_s=4.0,
+        rehearsal="off",  # 4 s of guidance, held: a mission the rehearsal would refuse
         set_failsafe_hold=True, connect_timeout_s=20.0, streams=streams,
         setpoint_rate_hz=setpoint_rate,
     )  # fmt: skip
