@@ -47,6 +47,16 @@ RADIO_RATE_HZ = 20.0  # setpoints and LOCAL_POSITION_NED per vehicle on a radio
 DEFAULT_A, DEFAULT_B = "udpin:127.0.0.1:14540", "udpin:127.0.0.1:14541"
 
 
+def _auto_on_off(p: argparse.ArgumentParser, flag: str, what: str) -> None:
+    """A switch whose default "auto" means on unless the vehicles are the emulator."""
+    p.add_argument(
+        flag,
+        choices=("auto", "on", "off"),
+        default="auto",
+        help=f"{what}; auto = on unless the vehicles are the emulator",
+    )
+
+
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by fly, demo and pil."""
     p.add_argument("--law", choices=("paper", "smooth"), help="override the scenario's law")
@@ -202,36 +212,17 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
         help="use states as received (no TIMESYNC ages, no prediction to the setpoint)",
     )
     p.add_argument("--t-max", type=float, default=None, help="guidance time-out [s]")
-    p.add_argument(
-        "--keeper",
-        choices=("auto", "on", "off"),
-        default="auto",
-        help="track mode: formation keeping (reference closed on the measured formation, link "
-        "feedback, drag feed-forward); auto = on unless the vehicles are the emulator",
-    )
-    p.add_argument(
-        "--gnss-correction",
-        choices=("auto", "on", "off"),
-        default="auto",
-        help="correct each vehicle's estimate by its raw GNSS fix (GPS_RAW_INT); auto = on "
-        "unless the vehicles are the emulator",
-    )
-    p.add_argument(
-        "--baro-correction",
-        choices=("auto", "on", "off"),
-        default="auto",
-        help="correct each vehicle's vertical estimate by its barometer (ALTITUDE), calibrated "
-        "on the ground before the arming (docs/formation.md); auto = on unless the vehicles "
-        "are the emulator",
-    )
-    p.add_argument(
-        "--rehearsal",
-        choices=("auto", "on", "off"),
-        default="auto",
-        help="fly the mission first in the reference simulator at the vehicles' limits and "
-        "refuse it unless it delivers within 0.7 of its time-out (guidance.rehearsal); auto "
-        "= on unless the vehicles are the emulator",
-    )
+    for flag, what in (
+        ("--keeper", "track mode: formation keeping (reference closed on the measured "
+         "formation, link feedback, drag feed-forward)"),
+        ("--gnss-correction", "correct each vehicle's estimate by its raw GNSS fix (GPS_RAW_INT)"),
+        ("--baro-correction", "correct each vehicle's vertical estimate by its barometer "
+         "(ALTITUDE), calibrated on the ground before the arming (docs/formation.md)"),
+        ("--rehearsal", "fly the mission first in the reference simulator at the vehicles' "
+         "limits and refuse it unless it delivers within 0.7 of its time-out "
+         "(guidance.rehearsal)"),
+    ):  # fmt: skip
+        _auto_on_off(p, flag, what)
     p.add_argument(
         "--envelope-margin",
         type=float,
