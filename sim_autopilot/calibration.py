@@ -24,12 +24,10 @@ metre, up to ~0.3 m/s and several degrees of heading in these manoeuvres, which 
 estimator-free model can predict; with it replayed, what is left is the controller and
 dynamics model alone. docs/px4-calibration.md has the figures.
 
-Command line (prints a table of both comparisons)::
+`fly_px4_all` flies every vehicle of a `Px4Sitl` at once: one flight each of the same
+sequences, for PX4's flight-to-flight spread (sim_autopilot/spread.py).
 
-    python -m sim_autopilot.calibration --px4 DIR [--instance N] [--speed-factor F]
-        [--param NAME=VALUE ...] [--json FILE]
-
-DIR is a PX4 SITL directory (see `sim_autopilot.px4_sitl.locate_install`).
+Command line: sim_autopilot/calibration_cli.py (`python -m sim_autopilot.calibration`).
 
 Over 500 lines because flying the sequences on PX4, replaying them through the emulator's
 model and comparing the two are one experiment read together.
@@ -37,13 +35,13 @@ model and comparing the two are one experiment read together.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import math
 import os
 import struct
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -53,9 +51,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from sim_autopilot.config import RESPONSE_DEFAULTS
-from sim_autopilot.geo import DEFAULT_ORIGIN
+from sim_autopilot.estimator import EstimatorNoise
 from sim_autopilot.params import SPEC_BY_NAME, ParamStore
-from sim_autopilot.px4_sitl import HOST, Px4Ports, Px4Sitl, place_formation
+from sim_autopilot.px4_sitl import HOST, Px4Ports, Px4Sitl
 from sim_autopilot.setpoint import Setpoint, parse_setpoint
 from sim_autopilot.vehicle import G, Targets, Vehicle
 from sim_autopilot.world import Start, World
@@ -337,6 +335,33 @@ def fly_px4(
     return traces, params
 
 
+def fly_px4_all(
+    sitl: Px4Sitl, names: Sequence[str] = tuple(SEQUENCES)
+) -> tuple[list[list[Trace]], dict[str, float]]:
+    """`fly_px4` on every vehicle of `sitl` at once (one thread each): one flight per
+    vehicle of the same sequences, for PX4's flight-to-flight spread (sim_autopilot/spread.py).
+    Returns the flights in vehicle order and the first vehicle's parameter values."""
+    n = len(sitl.instances)
+    results: list[tuple[list[Trace], dict[str, float]] | None] = [None] * n
+    errors: list[BaseException] = []
+
+    def fly(i: int) -> None:
+        try:
+            results[i] = fly_px4(sitl, i, names)
+        except BaseException as exc:  # re-raised below, in the caller's thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=fly, args=(i,), name=f"px4-cal-{i}") for i in range(n)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    if errors:
+        raise errors[0]
+    done = [r for r in results if r is not None]
+    return [traces for traces, _ in done], done[0][1]
+
+
 def _stream(link: Px4Offboard, cmd: Command | None, secs: float) -> None:
     """Keep sending `cmd` on every LOCAL_POSITION_NED for `secs` of sim time."""
     t_end: float | None = None
@@ -423,7 +448,11 @@ def _index(series: Sequence[tuple[float, ...]], t: float, j: int) -> int:
 
 
 def replay(
-    trace: Trace, params: dict[str, float], dt: float = 0.01, estimate_error: bool = False
+    trace: Trace,
+    params: dict[str, float],
+    dt: float = 0.01,
+    estimate_error: bool = False,
+    seed: int = 0,
 ) -> list[tuple[float, Vec3]]:
     """The emulator's trajectory for the setpoints of `trace`, from PX4's true start.
 
@@ -434,7 +463,9 @@ def replay(
     start) and its attitude error (the thrust PX4 aims in its estimated attitude lands
     rotated by R_true R_est^T; only the heading where the trace has no roll and pitch): the part
     of PX4's motion that comes from its EKF, replayed as an input, so what is left is the
-    difference of controller and dynamics alone."""
+    difference of controller and dynamics alone. Without it, the emulator's own random
+    parts (hover bias, and the estimation error of sim_autopilot/estimator.py where its
+    SIM_EST_* parameters are set) are drawn with `seed`."""
     if not trace.truth or not trace.sent:
         raise ValueError(f"trace {trace.name}: empty")
     _, ned0, vel0 = trace.truth[0]
@@ -448,7 +479,8 @@ def replay(
         # now replays (EKF2's tilt error is most of it): not both
         values["SIM_BIAS_STD"] = 0.0
     store = ParamStore(values)
-    vehicle = Vehicle(store, seed=0)
+    vehicle = Vehicle(store, seed=seed)
+    noise = EstimatorNoise(store, seed=seed * 1000 + 999)
     je = jt = jy = 0
     out: list[tuple[float, Vec3]] = []
     k_sent = 0
@@ -478,7 +510,11 @@ def replay(
         if sp is None:
             continue
         p_est, v_est = list(world.p[0]), list(world.v[0])
-        if use_err and not world.grounded[0]:
+        if not use_err:
+            noise.step(dt)
+            p_est = [p_est[k] + noise.p[k] for k in range(3)]
+            v_est = [v_est[k] + noise.v[k] for k in range(3)]
+        elif not world.grounded[0]:
             je, pe, ve = _interp(trace.est, t, je)
             jt, pt, vt = _interp(trace.truth, t, jt)
             for k in range(3):
@@ -560,75 +596,7 @@ def load_traces(path: str) -> tuple[list[Trace], dict[str, float]]:
     return traces, data["params"]
 
 
-# -- command line -------------------------------------------------------------------------
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m sim_autopilot.calibration",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument("--px4", help="PX4 SITL directory (unless --load)")
-    ap.add_argument("--instance", type=int, default=0)
-    ap.add_argument("--speed-factor", type=float, default=None)
-    ap.add_argument("--param", action="append", default=[], help="emulator NAME=VALUE")
-    ap.add_argument("--json", default=None, help="write the figures here")
-    ap.add_argument("--save", default=None, help="write PX4's traces here (JSON)")
-    ap.add_argument("--load", default=None, help="replay saved traces instead of flying PX4")
-    args = ap.parse_args(argv)
-    overrides = {}
-    for item in args.param:
-        name, _, value = item.partition("=")
-        if name not in SPEC_BY_NAME or not value:
-            ap.error(f"--param: {item!r} must be NAME=VALUE with an emulator parameter name")
-        overrides[name] = float(value)
-    t_wall = time.monotonic()
-    if args.load:
-        traces, px4_params = load_traces(args.load)
-    elif args.px4:
-        homes = place_formation(DEFAULT_ORIGIN, [(0.0, 0.0)])
-        with Px4Sitl(
-            args.px4, homes, instances=(args.instance,), speed_factor=args.speed_factor
-        ) as s:
-            s.wait_ready(60.0)
-            traces, px4_params = fly_px4(s)
-    else:
-        ap.error("--px4 DIR or --load FILE is needed")
-    wall = time.monotonic() - t_wall
-    if args.save:
-        save_traces(args.save, traces, px4_params)
-    params = emulator_params(overrides)
-    rows = [
-        (compare(tr, replay(tr, params)), compare(tr, replay(tr, params, estimate_error=True)))
-        for tr in traces
-    ]
-    print("emulator (px4 response) vs PX4 SIH ground truth, position difference over 10 s [m]")
-    print(f"{'sequence':10} {'RMS':>6} {'worst':>6} | {'RMS*':>6} {'worst*':>6} | {'PX4 went':>8}")
-    for c, ce in rows:
-        print(
-            f"{c.name:10} {c.rms_m:6.2f} {c.worst_m:6.2f} | {ce.rms_m:6.2f} {ce.worst_m:6.2f} | "
-            f"{c.px4_travel_m:7.1f}m"
-        )
-    print("* with PX4's recorded estimation error (position, velocity, attitude) replayed")
-    for tr in traces:
-        print(
-            f"  {tr.name}: {tr.answered} setpoints, {tr.skipped} telemetry samples skipped "
-            f"(loop behind), {tr.gaps} stream gaps > 45 ms"
-        )
-    print(f"wall {wall:.0f} s; PX4 parameters differing from the emulator's:")
-    for k, v in sorted(px4_params.items()):
-        if not math.isclose(v, params.get(k, math.nan), rel_tol=1e-5, abs_tol=1e-6):
-            print(f"  {k}: PX4 {v:g}, emulator {params.get(k)}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            out = {
-                "prediction": [c.__dict__ for c, _ in rows],
-                "with_estimation_error": [ce.__dict__ for _, ce in rows],
-                "px4_params": px4_params,
-                "wall_s": wall,
-            }
-            json.dump(out, f, indent=1)
-    return 0
+if __name__ == "__main__":  # the command line: sim_autopilot/calibration_cli.py
+    from sim_autopilot.calibration_cli import main
 
-
-if __name__ == "__main__":
     sys.exit(main())

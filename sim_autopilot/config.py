@@ -27,6 +27,23 @@ RESPONSE_DEFAULTS: dict[str, dict[str, float]] = {
     },
 }
 
+# PX4 v1.16 SIH's estimation error (EKF2 against SIH's truth), measured in three flights of
+# the calibration sequences (docs/px4-calibration.md, "Flight to flight"): position error
+# RMS 0.14-0.18 m horizontally and 0.30 m vertically, velocity 0.15-0.25 / 0.14 m/s, each
+# losing its correlation (1/e) in 1.5-2.3 s; the attitude error's thrust (0.5-2 deg of tilt)
+# as a hover bias of 0.25 m/s^2. Not in the px4 response's defaults: with it the emulator
+# spreads from seed to seed as PX4 does from flight to flight, but the bridge's GNSS and
+# barometer corrections, which take these errors out on PX4, are off on the emulator (its
+# receiver and barometer would be noise-free). Set on a vehicle with these params.
+SIH_ESTIMATOR: dict[str, float] = {
+    "SIM_EST_P_STD": 0.16,
+    "SIM_EST_PZ_STD": 0.30,
+    "SIM_EST_V_STD": 0.20,
+    "SIM_EST_VZ_STD": 0.14,
+    "SIM_EST_TAU": 1.7,
+    "SIM_BIAS_STD": 0.25,
+}
+
 
 def _check_key(name: str, key: object) -> None:
     if not isinstance(key, bytes) or len(key) != 32 or not any(key):

@@ -252,6 +252,7 @@ class Emulator:
         self.steps += 1
         for node in self.nodes:
             node.drift = [node.drift[k] + node.drift_rate[k] * dt for k in range(3)]
+            node.est_noise.step(dt)
         if cfg.coupling == "rigid":
             self.link_log.append((self.t_us // 1000, self.world.link_force))
         if self._log_file is not None:

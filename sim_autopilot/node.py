@@ -9,6 +9,7 @@ from __future__ import annotations
 from sim_autopilot import geo
 from sim_autopilot.commander import Commander
 from sim_autopilot.config import EmulatorConfig, VehicleConfig
+from sim_autopilot.estimator import EstimatorNoise
 from sim_autopilot.params import ParamStore
 from sim_autopilot.vehicle import Targets, Vehicle
 from sim_autopilot.world import World
@@ -36,6 +37,7 @@ class Node:
         self.drift_rate = (0.0, 0.0, 0.0)
         self.drift = [0.0, 0.0, 0.0]
         self.vel_bias = (0.0, 0.0, 0.0)  # fault: the velocity estimate's error [m/s]
+        self.est_noise = EstimatorNoise(self.params, seed=cfg.seed * 1000 + 500 + index)
         self.disturbance = [0.0, 0.0, 0.0]
         self.got_setpoint = False
 
@@ -51,7 +53,11 @@ class Node:
         """The autopilot's position / velocity estimate in its local frame."""
         p = self.pos_local()
         v = self.world.v[self.index]
-        return [p[k] + self.drift[k] for k in range(3)], [v[k] + self.vel_bias[k] for k in range(3)]
+        ep, ev = self.est_noise.p, self.est_noise.v
+        return (
+            [p[k] + self.drift[k] + ep[k] for k in range(3)],
+            [v[k] + self.vel_bias[k] + ev[k] for k in range(3)],
+        )
 
     def height_above_ground(self) -> float:
         return self.world.ground_z - self.world.p[self.index][2]

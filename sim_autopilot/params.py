@@ -74,6 +74,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_KDV", REAL32, 0.0, 0.0, 20.0, "linear drag per unit mass [1/s]"),
     ParamSpec("SIM_BIAS_STD", REAL32, 0.0, 0.0, 5.0, "hover-thrust bias drift std [m/s^2]"),
     ParamSpec("SIM_BIAS_TAU", REAL32, 5.0, 0.1, 600.0, "bias drift correlation time [s]"),
+    # PX4's estimation error (sim_autopilot/estimator.py); zero: the estimate is the truth
+    ParamSpec("SIM_EST_P_STD", REAL32, 0.0, 0.0, 5.0, "est. position error std, x/y [m]"),
+    ParamSpec("SIM_EST_PZ_STD", REAL32, 0.0, 0.0, 5.0, "est. position error std, z [m]"),
+    ParamSpec("SIM_EST_V_STD", REAL32, 0.0, 0.0, 5.0, "est. velocity error std, x/y [m/s]"),
+    ParamSpec("SIM_EST_VZ_STD", REAL32, 0.0, 0.0, 5.0, "est. velocity error std, z [m/s]"),
+    ParamSpec("SIM_EST_TAU", REAL32, 1.7, 0.05, 600.0, "est. error correlation time [s]"),
     ParamSpec("SIM_FS_DESC", REAL32, 0.8, 0.0, 5.0, "failsafe descent without sticks [m/s]"),
     ParamSpec("SIM_MASS", REAL32, 1.5, 0.01, 100.0, "vehicle mass [kg]"),
 )

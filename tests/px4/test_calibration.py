@@ -1,28 +1,39 @@
-"""The emulator's `px4` response against real PX4 SIH: one flight of the four calibration
-sequences (take-off, velocity step, acceleration ramp in accel mode, circle in track mode),
-the same setpoints replayed through the emulator's vehicle model, compared on SIH's ground
-truth. Figures and method: docs/px4-calibration.md."""
+"""The emulator's `px4` response against real PX4 SIH: two vehicles fly the four calibration
+sequences at once (take-off, velocity step, acceleration ramp in accel mode, circle in
+track mode), the same setpoints are replayed through the emulator's vehicle model and
+compared on SIH's ground truth, and the two PX4 flights are compared with each other
+(PX4's flight-to-flight spread against the emulator's seed-to-seed spread). Figures and
+method: docs/px4-calibration.md."""
 
 from __future__ import annotations
 
 import math
 import threading
+from statistics import median
 
-from sim_autopilot.calibration import compare, emulator_params, fly_px4, replay
+from sim_autopilot.calibration import compare, emulator_params, fly_px4_all, replay
+from sim_autopilot.config import SIH_ESTIMATOR
+from sim_autopilot.spread import emulator_spread, px4_spread
 
 # RMS bound on the model (PX4's estimation error, attitude included, replayed): issue 11's
 # 0.3 m on every sequence. Measured in two flights: take-off 0.04-0.05, velocity step
 # 0.20-0.22, accel 0.07, circle 0.04-0.07 (docs/px4-calibration.md).
 MODEL_RMS_M = 0.3
-# The prediction without PX4's estimation error: 1.0-1.4 m measured, EKF2's tilt and
-# velocity error integrated, at most 18 % of how far PX4 went; bounded at 30 % of that
-# (at least 1 m) so that a broken model or harness fails (without drag: several times it).
-LOOSE_FRACTION = 0.3
+# The prediction without PX4's estimation error is bounded by PX4's own spread instead: no
+# one trajectory is closer than half of it to both flights (sim_autopilot/spread.py). Summed
+# over the four sequences, each flight's prediction error measured 0.4-1.3 times the RMS
+# difference of its pair of PX4 flights; a broken model or harness is several times it.
+PREDICTION_OVER_SPREAD = 2.5
+# PX4's flight-to-flight spread (the RMS path difference of two flights, summed over the
+# four sequences) over the emulator's median seed-to-seed spread with SIH's estimation error:
+# 0.99-1.68 in four pairs of flights (docs/px4-calibration.md); without the estimation error
+# 4.5-7.7, which this band refuses.
+SPREAD_RATIO = (0.4, 3.0)
 
 
 def test_emulator_predicts_px4(px4_factory) -> None:
-    sitl = px4_factory([(0.0, 0.0)])
-    traces, px4_params = fly_px4(sitl)
+    sitl = px4_factory([(0.0, 0.0), (0.0, 10.0)])
+    flights, px4_params = fly_px4_all(sitl)
     params = emulator_params()
     # the px4 response's defaults are PX4's own values, read from the vehicle
     differ = {
@@ -31,6 +42,26 @@ def test_emulator_predicts_px4(px4_factory) -> None:
         if not math.isclose(v, params[k], rel_tol=1e-5, abs_tol=1e-6)
     }
     assert not differ, f"emulator px4 defaults differ from PX4 (PX4, emulator): {differ}"
+    for k, traces in enumerate(flights):
+        _check_flight(k, traces, params)
+    # the emulator with SIH's estimation error spreads from seed to seed as PX4 does from
+    # flight to flight
+    pairs = px4_spread(flights)
+    px4_total = sum(pairs[name][0] for name in pairs)
+    with_est = {**params, **SIH_ESTIMATOR}
+    emu = {tr.name: median(emulator_spread(tr, with_est, range(8))) for tr in flights[0]}
+    ratio = px4_total / sum(emu.values())
+    detail = ", ".join(f"{n}: PX4 {pairs[n][0]:.2f} m, emulator {emu[n]:.2f} m" for n in pairs)
+    print(f"flight-to-flight spread: PX4 / emulator = {ratio:.2f} ({detail})")
+    assert SPREAD_RATIO[0] < ratio < SPREAD_RATIO[1], detail
+    # each flight predicted about as closely as the other PX4 flight repeats it
+    for k, traces in enumerate(flights):
+        predicted = sum(compare(tr, replay(tr, params)).rms_m for tr in traces)
+        print(f"flight {k + 1}: prediction {predicted:.2f} m summed, PX4 pair {px4_total:.2f} m")
+        assert predicted < PREDICTION_OVER_SPREAD * px4_total, (k, predicted, detail)
+
+
+def _check_flight(k: int, traces: list, params: dict[str, float]) -> None:
     by_name = {tr.name: tr for tr in traces}
     assert set(by_name) == {"takeoff", "vel_step", "accel", "circle"}
     rows = {}
@@ -45,12 +76,11 @@ def test_emulator_predicts_px4(px4_factory) -> None:
         f"{n}: model {m.rms_m:.2f} m, prediction {p.rms_m:.2f} m ({why})"
         for n, (m, p, why) in rows.items()
     )
-    print(f"calibration against PX4 (threads in this process: {threading.active_count()}):")
+    threads = threading.active_count()
+    print(f"calibration against PX4, flight {k + 1} (threads in this process: {threads}):")
     print(table)
-    for name, (model, plain, _) in rows.items():
-        loose = max(1.0, LOOSE_FRACTION * model.px4_travel_m)
+    for name, (model, _, _) in rows.items():
         assert model.rms_m < MODEL_RMS_M, f"{name}\n{table}"
-        assert plain.rms_m < loose, f"{name}\n{table}"
     # PX4 really flew them (~23 m in the velocity step, 5 m up in the take-off)
     up = by_name["takeoff"].truth[0][1][2] - by_name["takeoff"].truth[-1][1][2]
     assert 4.0 < up < 6.0
