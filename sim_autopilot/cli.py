@@ -27,7 +27,13 @@ from typing import Any
 
 from guidance.argv import lat_lon_alt
 from mavwire.platform_record import DEFAULT_KEY as PLATFORM_KEY
-from sim_autopilot.config import BASE_BIND_PORT, BASE_TARGET_PORT, EmulatorConfig, VehicleConfig
+from sim_autopilot.config import (
+    BASE_BIND_PORT,
+    BASE_TARGET_PORT,
+    SIH_ESTIMATOR,
+    EmulatorConfig,
+    VehicleConfig,
+)
 from sim_autopilot.deck import DECK_RADIUS_M
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
 from sim_autopilot.params import RESPONSES
@@ -95,6 +101,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="[I:]NAME=VALUE",
         help="parameter for every vehicle or vehicle I; repeatable",
     )
+    p.add_argument(
+        "--estimator",
+        choices=("exact", "sih"),
+        default="exact",
+        help="the vehicles' position/velocity estimate: exact (default) or off the truth as "
+        "PX4 SIH's EKF2 is (SIH_ESTIMATOR, docs/px4-calibration.md; --param wins)",
+    )
     p.add_argument("--duration", type=float, default=None, help="exit after this many s")
     p.add_argument("--log", help="CSV world log (positions, link force) per step")
     p.add_argument(
@@ -133,7 +146,8 @@ def build_config(args: argparse.Namespace) -> EmulatorConfig:
         responses = responses * n
     if len(responses) != n:
         raise ValueError(f"--response: give 1 or {n} values")
-    params: list[dict[str, float]] = [{} for _ in range(n)]
+    est = dict(SIH_ESTIMATOR) if getattr(args, "estimator", "exact") == "sih" else {}
+    params: list[dict[str, float]] = [dict(est) for _ in range(n)]
     for item in args.param:
         who, _, assign = item.rpartition(":")
         name, eq, value = assign.partition("=")

@@ -20,10 +20,10 @@ from collections.abc import Sequence
 
 from sim_autopilot.calibration import SEQ_S, Trace, replay
 
-Path = Sequence[tuple[float, Sequence[float]]]  # (t [s], NED position [m])
+Samples = Sequence[tuple[float, Sequence[float]]]  # (t [s], NED position [m])
 
 
-def path_rms(a: Path, b: Path, t_end: float = SEQ_S) -> float:
+def path_rms(a: Samples, b: Samples, t_end: float = SEQ_S) -> float:
     """RMS distance of paths a and b, each relative to its first sample, at a's samples in
     [0, t_end] (b linearly interpolated)."""
     if len(a) < 2 or len(b) < 2:

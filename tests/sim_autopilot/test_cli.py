@@ -119,3 +119,18 @@ def test_subprocess_deck_carries_a_vehicle_standing_on_it():
         proc.terminate()
         proc.communicate(timeout=10)
         client.close()
+
+
+def test_estimator_sih_sets_sih_estimation_error_and_param_wins():
+    from sim_autopilot.cli import build_config
+    from sim_autopilot.config import SIH_ESTIMATOR
+
+    args = build_parser().parse_args(
+        ["emulate", "--estimator", "sih", "--param", "1:SIM_EST_V_STD=0.5"]
+    )
+    cfg = build_config(args)
+    a, b = (v.params for v in cfg.vehicles)
+    assert a == SIH_ESTIMATOR
+    assert b == {**SIH_ESTIMATOR, "SIM_EST_V_STD": 0.5}
+    plain = build_config(build_parser().parse_args(["emulate"]))
+    assert all("SIM_EST_V_STD" not in v.params for v in plain.vehicles)
