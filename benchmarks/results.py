@@ -54,9 +54,12 @@ SIM_HEAD = [
     "link err deg", "residual S2 or S3 / S_xi", "residual rho / e_xi deg",
 ]  # fmt: skip
 PAPER_SAMPLED = {"t_land s", "touchdown m/s", "landing-angle err deg", "LOS err deg",
-                 "link err deg", "residual S2 or S3 / S_xi"}  # fmt: skip
+                 "link err deg", "residual S2 or S3 / S_xi",
+                 "residual rho / e_xi deg"}  # fmt: skip
 # where the numerics differ: what a paper-law cell must still satisfy (docs/simulation.md)
 TOLERANCE = {"landing-angle err deg": 1.0, "LOS err deg": 0.5, "link err deg": 1.0}
+# the residual angles ("rho / e_xi"): each within the landing-angle and link tolerances
+RESIDUAL_TOL_DEG = (TOLERANCE["landing-angle err deg"], TOLERANCE["link err deg"])
 T_LAND_SLACK_S = 1.0
 SOFT_MPS = 0.2
 
@@ -492,7 +495,23 @@ def check_sim(readme_body: str, readme_fingerprint: str | None,
                 problems.append(where + f" (more than {T_LAND_SLACK_S} s apart)")
             elif col == "touchdown m/s" and (va is None or not 0.0 < va < SOFT_MPS):
                 problems.append(where + " (not a soft touchdown)")
+            elif col == "residual rho / e_xi deg" and not (_residuals_ok(a) and _residuals_ok(b)):
+                problems.append(where + f" (outside the {RESIDUAL_TOL_DEG} deg tolerances)")
     return problems
+
+
+def _residuals_ok(cell: str) -> bool:
+    """'0.21 / 0.77' or '- / 0.77': each angle present is within its tolerance."""
+    parts = [q.strip() for q in cell.split("/")]
+    if len(parts) != 2:
+        return False
+    for text, tol in zip(parts, RESIDUAL_TOL_DEG, strict=True):
+        if text == "-":
+            continue
+        v = _float(text)
+        if v is None or abs(v) >= tol:
+            return False
+    return True
 
 
 # ---------------------------------------------------------------------------------------

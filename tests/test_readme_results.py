@@ -75,6 +75,13 @@ def test_the_check_catches_a_stale_cell(fresh: list[dict]) -> None:
     assert check_sim(outside, "another-machine", fresh)
     hard = _edit(body, "M1", "paper", "touchdown m/s", "0.2500")
     assert check_sim(hard, "another-machine", fresh)
+    # the residual angles of the paper law's limit cycle likewise (rho / e_xi, 1 deg each)
+    col = "residual rho / e_xi deg"
+    near = _edit(body, "thetaL-90", "paper", col, "0.33 / 0.91")
+    assert check_sim(near, fp, fresh) and check_sim(near, "another-machine", fresh) == []
+    for cell in ("0.33 / 1.20", "1.05 / 0.50", "- / 1.20", "0.33"):
+        wide = _edit(body, "M2" if cell.startswith("-") else "thetaL-90", "paper", col, cell)
+        assert check_sim(wide, "another-machine", fresh), cell
     # a missing or extra row is always stale
     rows = parse_markdown_rows(body)
     assert len(rows) == 18
