@@ -27,7 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python -m sim_autopilot.bench
 	$(BIN)/python -m benchmarks.fuzz --target emulator --frames 100000
 	$(BIN)/python -m benchmarks.fuzz --target bridge --frames 100000
-	$(BIN)/tandem netem --sweep --seeds 5 --jobs 2 --sweep-out runs/sweep-$$(date -u +%Y%m%dT%H%M%SZ)
+	$(BIN)/tandem netem --sweep --seeds 5 --jobs 4 --sweep-out runs/sweep-$$(date -u +%Y%m%dT%H%M%SZ)
 
 results: $(STAMP)
 	$(BIN)/python -m benchmarks.results
