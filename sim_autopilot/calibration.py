@@ -27,7 +27,7 @@ dynamics model alone. docs/px4-calibration.md has the figures.
 `fly_px4_all` flies every vehicle of a `Px4Sitl` at once: one flight each of the same
 sequences, for PX4's flight-to-flight spread (sim_autopilot/spread.py).
 
-Command line: sim_autopilot/calibration_cli.py (`python -m sim_autopilot.calibration`).
+Command line: `python -m sim_autopilot.calibration_cli` (sim_autopilot/calibration_cli.py).
 
 Over 500 lines because flying the sequences on PX4, replaying them through the emulator's
 model and comparing the two are one experiment read together.
@@ -40,7 +40,6 @@ import json
 import math
 import os
 import struct
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -594,9 +593,3 @@ def load_traces(path: str) -> tuple[list[Trace], dict[str, float]]:
         tr.answered = d.get("answered", len(tr.sent))
         traces.append(tr)
     return traces, data["params"]
-
-
-if __name__ == "__main__":  # the command line: sim_autopilot/calibration_cli.py
-    from sim_autopilot.calibration_cli import main
-
-    sys.exit(main())

@@ -1,8 +1,8 @@
-"""`python -m sim_autopilot.calibration`: fly the calibration sequences on PX4 and compare.
+"""`python -m sim_autopilot.calibration_cli`: fly the calibration sequences on PX4 and compare.
 
-    python -m sim_autopilot.calibration --px4 DIR [--instance N] [--vehicles K]
+    python -m sim_autopilot.calibration_cli --px4 DIR [--instance N] [--vehicles K]
         [--speed-factor F] [--param NAME=VALUE ...] [--save FILE] [--json FILE]
-    python -m sim_autopilot.calibration --load FILE [--load FILE ...] [--param ...]
+    python -m sim_autopilot.calibration_cli --load FILE [--load FILE ...] [--param ...]
 
 Per flight: the emulator's prediction and its model (PX4's estimation error replayed)
 against SIH's ground truth (sim_autopilot/calibration.py). With two flights or more (K
@@ -43,7 +43,7 @@ VEHICLE_SPACING_M = 10.0  # east, between vehicles flown at once
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m sim_autopilot.calibration",
+        prog="python -m sim_autopilot.calibration_cli",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

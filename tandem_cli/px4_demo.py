@@ -40,6 +40,7 @@ from bridge.service import Outcome
 from sim_autopilot.geo import DEFAULT_ORIGIN, Origin
 from sim_autopilot.px4_sitl import Home, Px4Ports, Px4Sitl, TruthSample, place_formation
 from sim_autopilot.scenario import case_starts
+from sim_autopilot.truth_time import dejitter
 from tandem_cli.cmd_fly import fly, load_case, mission_config, report
 from tandem_cli.procs import free_port, start_platform
 
@@ -116,8 +117,9 @@ def truth_report(
     The window runs from engagement (else take-off) to the first touchdown (else the end)."""
     window_from = "engagement" if t_engage is not None else "take-off"
     t_engage = t_engage if t_engage is not None else t_takeoff
-    a = [s for i, s in samples if i == 0]
-    b = [s for i, s in samples if i == 1]
+    # on the local clock by PX4's stamps, not by arrival (sim_autopilot/truth_time.py)
+    a = dejitter([s for i, s in samples if i == 0])
+    b = dejitter([s for i, s in samples if i == 1])
     placed = [list(h.ned) for h in homes]
     placed_link = math.dist(placed[0][:2], placed[1][:2])
     touch: list[float | None] = [None, None]

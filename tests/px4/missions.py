@@ -39,6 +39,7 @@ from guidance.scenarios import load_scenario
 from mavwire.zenoh_session import open_session
 from sim_autopilot.geo import DEFAULT_ORIGIN
 from sim_autopilot.px4_sitl import Px4Sitl, float32, place_home
+from sim_autopilot.truth_time import dejitter
 from tandem_cli.procs import start_platform
 from tandem_cli.px4_demo import PX4_APPROACH_DEG, PX4_GATE_DEG
 
@@ -206,8 +207,11 @@ def judge(f: Flight) -> dict[str, float]:
         return next((e["t_s"] for e in ev if text in e["text"]), None)
 
     t_eng, t_del, t_td = t_of("-> GUIDANCE"), t_of("-> TERMINAL"), t_of("-> LAND")
-    a = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for i, s in f.truth if i == 0])
-    b = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for i, s in f.truth if i == 1])
+    # each vehicle's samples on the local clock by PX4's stamps, not by their arrival
+    # (sim_autopilot/truth_time.py: a reader stalled 0.1 s pairs A and B 0.1 s apart)
+    sa, sb = (dejitter([s for i, s in f.truth if i == k]) for k in (0, 1))
+    a = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for s in sa])
+    b = np.array([(s.wall_s, *s.ned[:2], *s.vel_ned[:2]) for s in sb])
     t = a[:, 0]
     bi = np.column_stack([np.interp(t, b[:, 0], b[:, k]) for k in range(1, 5)])
     A = a[:, 1:5]
