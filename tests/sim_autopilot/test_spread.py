@@ -69,3 +69,35 @@ def test_the_emulator_spreads_with_its_estimation_error() -> None:
     # a velocity error of 0.2 m/s, correlated over 1.7 s, moves the path by metres in 10 s;
     # the hover bias alone, taken out by the velocity loop's integrator, by tenths
     assert stock < 0.3 and sih > 0.5 and sih > 3.0 * stock, (stock, sih)
+
+
+def _flight_file(path, drift_east: float) -> str:
+    """A saved 'PX4 flight' of the velocity step: 3 m/s north, drifting east."""
+    from sim_autopilot.calibration import save_traces
+
+    tr = _trace()
+    tr.truth = [
+        (k * 0.02, (3.0 * k * 0.02, drift_east * k * 0.02, -5.0), (3.0, drift_east, 0.0))
+        for k in range(501)
+    ]
+    save_traces(str(path), [tr], {})
+    return str(path)
+
+
+def test_the_command_line_reports_the_spread_of_saved_flights(tmp_path) -> None:
+    import json
+
+    from sim_autopilot.calibration_cli import main
+
+    files = [_flight_file(tmp_path / f"f{k}.json", d) for k, d in enumerate((0.0, 0.1, 0.3))]
+    out = tmp_path / "figures.json"
+    assert (
+        main([*(a for f in files for a in ("--load", f)), "--seeds", "3", "--json", str(out)]) == 0
+    )
+    row = json.loads(out.read_text())["spread"]["vel_step"]
+    # three flights, three pairs; the east drifts differ by 0.1, 0.3 and 0.2 m/s
+    want = sorted(d * 10.0 / math.sqrt(3.0) for d in (0.1, 0.3, 0.2))
+    assert sorted(row["px4_pairs_m"]) == pytest.approx(want, rel=1e-3)
+    assert row["bound_m"] == pytest.approx(max(want) / 2.0, rel=1e-3)
+    assert len(row["prediction_m"]) == 3 and len(row["emulator_seeds_m"]) == 3
+    assert median(row["emulator_sih_estimator_seeds_m"]) > median(row["emulator_seeds_m"])
