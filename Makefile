@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/tandem demo --moving
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 bench: $(STAMP)
 	TANDEM_PX4_SITL=$${TANDEM_PX4_SITL:-$(PX4_SITL)} $(BIN)/python -m benchmarks

@@ -41,6 +41,7 @@ def _udp_free(port: int) -> bool:
 def test_demo_px4_flies_into_guidance_and_stops_everything(
     px4_install, px4_instances, tmp_path
 ) -> None:
+    before = set(_children())  # a test run's own helpers (xdist, multiprocessing)
     base = px4_instances[0]
     # a short guidance phase (--t-max) ends the flight in a hold (a mission the preflight's
     # rehearsal would refuse: it is off); the looser link, telemetry and platform-age
@@ -71,7 +72,7 @@ def test_demo_px4_flies_into_guidance_and_stops_everything(
     assert json.loads((out / "truth.json").read_text())["samples"] == truth.samples
     assert (out / "summary.json").exists()
     # everything stopped: no child process left, every port free again
-    assert _children() == []
+    assert [c for c in _children() if c not in before] == []
     for n in px4_instances:
         ports = Px4Ports(n)
         for port in (ports.offboard_bind, ports.offboard_target, ports.gcs_bind):
