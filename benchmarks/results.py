@@ -372,10 +372,44 @@ def run_speed(work: Path, speed_json: Path | None) -> dict[str, Any]:
     return bench
 
 
+def _stack_rows(b: dict[str, Any]) -> list[list[str]]:
+    """Issue 13's figures, each from the same run: the single step against the C build,
+    the whole stack in lockstep, its ceiling, PX4 SIH, the real-time cycle."""
+    rows = []
+    ratio = b["single_step"].get("vs_c", {}).get("ratio_to_c")
+    if ratio:
+        label = "single-state step as a multiple of the same step in C, compiled in the run"
+        value = f"`scalar_step` {ratio['scalar_step']:.1f}x, `Guidance.step` "
+        rows.append([label, value + f"{ratio['Guidance.step']:.1f}x"])
+    s = b.get("stack") or {}
+    loop = (s.get("lockstep") or {}).get("loop_speed_x")
+    if loop:
+        label = "whole stack in lockstep (`tandem demo`: emulator, platform and bridge, two "
+        label += "vehicles, 100 Hz, recording on), flight loop"
+        rows.append([label, f"{loop:.1f}x real time"])
+    cl = s.get("ceiling") or {}
+    if "speed_x" in cl:
+        label = "the emulator's own process in lockstep answered by a client that does nothing"
+        label += " else: no bridge can make the stack faster"
+        rows.append([label, f"{cl['speed_x']:.1f}x real time"])
+    best = (s.get("px4_sih") or {}).get("best_stable")
+    if best:
+        label = "two PX4 SIH at rest, best stable `--speed-factor`"
+        rows.append([label, f"{best['speed_x']:.1f}x real time (factor {best['factor']:g})"])
+    rt = s.get("realtime") or {}
+    lat, jit = rt.get("telemetry_to_setpoint_ms"), rt.get("cycle_jitter_ms")
+    if lat and jit:
+        label = "real time (`tandem pil --realtime --law smooth`)"
+        value = f"telemetry to setpoint p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms; "
+        rows.append([label, value + f"cycle jitter p99 {jit['p99']:.2f} ms"])
+    return rows
+
+
 def speed_block(b: dict[str, Any]) -> str:
     step = b["single_step"]["Guidance.step"]
     big = max(b["batch"], key=int)
     mc = b["montecarlo"]
+    mc2 = mc.get("dask-2") or mc["pool-2"]  # on Dask where it is installed (benchmarks.suite)
     seq = b["sequential"]
     rows = [
         ["one guidance cycle (`Guidance.step`)",
@@ -383,7 +417,7 @@ def speed_block(b: dict[str, Any]) -> str:
          f"{step['p99_us']:.0f} us p99"],
         [f"batched simulator at {int(big):,} runs",
          f"{b['batch'][big]['sim_per_run_step_us']:.2f} us per run-step"],
-        ["both Monte Carlo cases (1,000 runs), 2 workers", f"{mc['2']['total_s']:.1f} s"],
+        ["both Monte Carlo cases (1,000 runs), 2 workers", f"{mc2['total_s']:.1f} s"],
         ["the same runs one after another (single-run simulator)",
          f"{seq['wall_s']:.0f} s" + (" (extrapolated from a sample)" if b.get("quick") else "")],
         ["speed-up of the Monte Carlo engine", f"{b['targets']['mc_speedup_2_workers']:.0f}x"],
@@ -396,6 +430,7 @@ def speed_block(b: dict[str, Any]) -> str:
     if "study" in b:
         st = b["study"]
         rows.append([f"a {st.get('runs', 0):,}-run study", _study_text(st)])
+    rows += _stack_rows(b)
     m = b["machine"]
     load = b.get("load_average_1min")
     shared = (

@@ -6,6 +6,9 @@
   included), with the per-stage cycle timers;
 * real time: `tandem pil --realtime --law smooth`: telemetry-to-setpoint latency and cycle
   jitter percentiles (summary.json `timing`);
+* ceiling: the emulator in its own process, in lockstep, answered by the thinnest client
+  (both positions of a step parsed, two fixed setpoints sent): no bridge can make the
+  whole stack faster than this round trip over MAVLink;
 * PX4 SIH: two PX4 SITL instances (6 and 7: other work on this machine uses the low ones)
   at rest at increasing `--speed-factor`: sim seconds per wall second from their ground
   truth; the best stable factor is the highest whose measured speed is within 10 % of it.
@@ -26,6 +29,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 TANDEM = [sys.executable, "-m", "tandem_cli.cli"]
+CEILING_STEPS = 3000  # 30 s of mission time
 PX4_INSTANCES = (6, 7)
 PX4_FACTORS = (4.0, 8.0, 12.0, 16.0)
 PX4_MEASURE_S = 4.0  # wall seconds per factor, after ready
@@ -123,6 +127,51 @@ def realtime(
         return out
 
 
+def ceiling(steps: int = CEILING_STEPS) -> dict[str, Any]:
+    """Mission time over wall time of the emulator's own process (lockstep, two airborne
+    vehicles, the stationary scenario's) answered by `sim_autopilot.bench.Peer`: every
+    step's two LOCAL_POSITION_NED parsed, a hover setpoint sent to each vehicle."""
+    from sim_autopilot.bench import Peer
+    from tandem_cli.procs import start_emulator
+
+    peer = Peer()
+    peer.sock.settimeout(2.0)
+    emu = start_emulator(
+        "scenarios/paper-stationary.toml", "thetaL-90", (peer.port, peer.port), airborne=True
+    )
+    vel_only = 0b0000110111000111  # velocity (zero: hover) only
+    try:
+        ports: dict[int, int] = {}  # sysid -> the vehicle's port, from its first position
+        last: dict[int, int] = {}
+        t0 = tb0 = None
+        for _ in range(steps + 1):
+            got: dict[int, int] = {}
+            while len(got) < 2:
+                data, addr = peer.sock.recvfrom(65535)
+                for m in peer.parser.parse_buffer(data) or []:
+                    sysid = m.get_srcSystem()
+                    if m.get_type() == "LOCAL_POSITION_NED" and m.time_boot_ms > last.get(
+                        sysid, -1
+                    ):
+                        got[sysid], ports[sysid] = m.time_boot_ms, addr[1]
+            last.update(got)
+            if t0 is None:
+                t0, tb0 = time.monotonic(), max(got.values())
+            for sysid, t_ms in got.items():
+                peer.dest = ("127.0.0.1", ports[sysid])
+                peer.mav.set_position_target_local_ned_send(
+                    t_ms, sysid, 1, 1, vel_only, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
+                )
+        wall = time.monotonic() - t0
+        sim_s = (max(last.values()) - tb0) * 1e-3
+        return {"steps": steps, "sim_s": sim_s, "wall_s": wall, "speed_x": sim_s / wall}
+    except OSError as e:  # a timeout: the emulator stopped answering
+        return {"error": f"no position within 2 s ({e})"}
+    finally:
+        emu.stop()
+        peer.sock.close()
+
+
 def px4_root() -> Path | None:
     env = os.environ.get("TANDEM_PX4_SITL")
     if not env:
@@ -169,7 +218,7 @@ def px4_sih_speed() -> dict[str, Any]:
 
 def bench(px4: bool = True, moving: bool = True) -> dict[str, Any]:
     """Every section, one after another in this run."""
-    out: dict[str, Any] = {"lockstep": lockstep(moving)}
+    out: dict[str, Any] = {"lockstep": lockstep(moving), "ceiling": ceiling()}
     out["realtime"] = realtime()
     out["px4_sih"] = px4_sih_speed() if px4 else {"skipped": "--no-px4"}
     return out
@@ -196,6 +245,15 @@ def table(r: dict[str, Any]) -> list[str]:
             f"command {ls['mission_clock_s']:.1f} s of mission clock in "
             f"{ls['command_wall_s']:.1f} s wall = {ls['command_speed_x']:.1f}x"
         )
+    cl = r.get("ceiling") or {}
+    if "speed_x" in cl:
+        share = f" (the stack's flight loops: {ls['loop_speed_x'] / cl['speed_x']:.0%} of it)"
+        lines.append(
+            f"lockstep ceiling, the emulator's own process and a client that only answers: "
+            f"{cl['speed_x']:.1f}x real time" + (share if ls.get("loop_speed_x") else "")
+        )
+    elif cl:
+        lines.append(f"lockstep ceiling: {cl.get('error')}")
     rt = r["realtime"]
     lat, jit = rt.get("telemetry_to_setpoint_ms"), rt.get("cycle_jitter_ms")
     if lat and jit:

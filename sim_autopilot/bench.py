@@ -20,7 +20,9 @@ from sim_autopilot.config import EmulatorConfig, VehicleConfig
 from sim_autopilot.emulator import Emulator
 
 
-class _Peer:
+class Peer:
+    """The thinnest MAVLink client: one UDP socket on 127.0.0.1, pymavlink's parser."""
+
     def __init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
@@ -42,7 +44,7 @@ class _Peer:
         return [m for m in self.parser.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
 
 
-def _config(peer: _Peer, **kw: object) -> EmulatorConfig:
+def _config(peer: Peer, **kw: object) -> EmulatorConfig:
     alt = -10.0 if kw.get("airborne") else 0.0
     return EmulatorConfig(
         vehicles=(
@@ -54,7 +56,7 @@ def _config(peer: _Peer, **kw: object) -> EmulatorConfig:
 
 
 def rates(seconds: float) -> dict[str, float]:
-    peer = _Peer()
+    peer = Peer()
     emu = Emulator(_config(peer)).start()
     counts: Counter[str] = Counter()
     time.sleep(0.5)
@@ -75,7 +77,7 @@ def rates(seconds: float) -> dict[str, float]:
 
 
 def lockstep(steps: int) -> dict[str, float]:
-    peer = _Peer()
+    peer = Peer()
     emu = Emulator(_config(peer, lockstep=True, airborne=True, lockstep_timeout_s=2.0)).start()
     ports = {node.sysid: port for node, port in zip(emu.nodes, emu.ports, strict=True)}
     t = 0

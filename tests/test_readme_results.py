@@ -96,3 +96,47 @@ def test_blocks_round_trip() -> None:
     assert read_blocks(new)["sim"].attrs == {"numerics": "y"}
     with pytest.raises(ValueError, match="no <!-- results:demo"):
         replace_block(text, "demo", "x")
+
+
+def _bench(mc_key: str, stack: bool) -> dict:
+    """A bench.json of `python -m benchmarks --quick`'s shape, with distinct figures."""
+    b = {
+        "machine": {"cpus": 2, "python": "3.11.7", "numpy": "2.4.6"},
+        "quick": True,
+        "single_step": {
+            "Guidance.step": {"p50_us": 10.0, "mean_us": 11.0, "p99_us": 30.0},
+            "vs_c": {"ratio_to_c": {"scalar_step": 14.2, "Guidance.step": 24.7}},
+        },
+        "batch": {"10000": {"sim_per_run_step_us": 1.23}},
+        "montecarlo": {"1": {"total_s": 19.9}, f"{mc_key}-2": {"total_s": 13.04}},
+        "sequential": {"wall_s": 1715.0},
+        "targets": {"mc_speedup_2_workers": 131.6},
+    }
+    if stack:
+        b["stack"] = {
+            "lockstep": {"loop_speed_x": 7.86},
+            "ceiling": {"speed_x": 20.8},
+            "px4_sih": {"best_stable": {"factor": 12.0, "speed_x": 11.49}},
+            "realtime": {
+                "telemetry_to_setpoint_ms": {"p50": 0.961, "p99": 1.694},
+                "cycle_jitter_ms": {"p99": 0.904},
+            },
+        }
+    return b
+
+
+@pytest.mark.parametrize("mc_key", ["dask", "pool"])
+def test_speed_block_reports_each_figure_of_the_run(mc_key: str) -> None:
+    """Every row of the README's speed table is the bench run's own figure: the Monte Carlo
+    time on Dask or on the process pool, and issue 13's whole-stack figures side by side."""
+    from benchmarks.results import speed_block
+
+    rows = dict(parse_markdown_rows(speed_block(_bench(mc_key, True)))[1:])
+    assert rows["both Monte Carlo cases (1,000 runs), 2 workers"] == "13.0 s"
+    assert "`scalar_step` 14.2x, `Guidance.step` 24.7x" in rows.values()
+    values = " | ".join(rows.values())
+    for figure in ("7.9x real time", "20.8x real time", "11.5x real time (factor 12)",
+                   "p50 0.96 ms, p99 1.69 ms", "jitter p99 0.90 ms"):  # fmt: skip
+        assert figure in values, (figure, rows)
+    without = dict(parse_markdown_rows(speed_block(_bench(mc_key, False)))[1:])
+    assert not any("real time" in v for v in without.values()), without
