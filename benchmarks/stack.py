@@ -27,6 +27,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 ROOT = Path(__file__).resolve().parents[1]
 TANDEM = [sys.executable, "-m", "tandem_cli.cli"]
 CEILING_STEPS = 3000  # 30 s of mission time
@@ -130,7 +132,9 @@ def realtime(
 def ceiling(steps: int = CEILING_STEPS) -> dict[str, Any]:
     """Mission time over wall time of the emulator's own process (lockstep, two airborne
     vehicles, the stationary scenario's) answered by `sim_autopilot.bench.Peer`: every
-    step's two LOCAL_POSITION_NED parsed, a hover setpoint sent to each vehicle."""
+    step's two LOCAL_POSITION_NED parsed, a hover setpoint sent to each vehicle. The streams
+    the bridge turns off in lockstep (`--streams minimal`) are turned off here too."""
+    from bridge.links import UNUSED_STREAMS
     from sim_autopilot.bench import Peer
     from tandem_cli.procs import start_emulator
 
@@ -144,7 +148,7 @@ def ceiling(steps: int = CEILING_STEPS) -> dict[str, Any]:
         ports: dict[int, int] = {}  # sysid -> the vehicle's port, from its first position
         last: dict[int, int] = {}
         t0 = tb0 = None
-        for _ in range(steps + 1):
+        for k in range(steps + 2):
             got: dict[int, int] = {}
             while len(got) < 2:
                 data, addr = peer.sock.recvfrom(65535)
@@ -155,13 +159,20 @@ def ceiling(steps: int = CEILING_STEPS) -> dict[str, Any]:
                     ):
                         got[sysid], ports[sysid] = m.time_boot_ms, addr[1]
             last.update(got)
-            if t0 is None:
+            if k == 1:  # the streams are off from here: the measurement starts
                 t0, tb0 = time.monotonic(), max(got.values())
             for sysid, t_ms in got.items():
                 peer.dest = ("127.0.0.1", ports[sysid])
+                if k == 0:
+                    for mid in UNUSED_STREAMS:
+                        peer.mav.command_long_send(
+                            sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1,
+                            0, 0, 0, 0, 0,
+                        )  # fmt: skip
                 peer.mav.set_position_target_local_ned_send(
                     t_ms, sysid, 1, 1, vel_only, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
                 )
+        assert t0 is not None and tb0 is not None
         wall = time.monotonic() - t0
         sim_s = (max(last.values()) - tb0) * 1e-3
         return {"steps": steps, "sim_s": sim_s, "wall_s": wall, "speed_x": sim_s / wall}
