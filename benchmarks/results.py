@@ -373,7 +373,7 @@ def run_speed(work: Path, speed_json: Path | None) -> dict[str, Any]:
 
 
 def _stack_rows(b: dict[str, Any]) -> list[list[str]]:
-    """Issue 13's figures, each from the same run: the single step against the C build,
+    """The speed targets' figures, each from the same run: the single step against C,
     the whole stack in lockstep, its ceiling, PX4 SIH, the real-time cycle."""
     rows = []
     ratio = b["single_step"].get("vs_c", {}).get("ratio_to_c")

@@ -131,12 +131,13 @@ def test_speed_block_reports_each_figure_of_the_run(mc_key: str) -> None:
     time on Dask or on the process pool, and issue 13's whole-stack figures side by side."""
     from benchmarks.results import speed_block
 
-    rows = dict(parse_markdown_rows(speed_block(_bench(mc_key, True)))[1:])
+    rows = dict(parse_markdown_rows(speed_block(_bench(mc_key, True))))
+    assert rows["one guidance cycle (`Guidance.step`)"] == "10 us median, 11 us mean, 30 us p99"
     assert rows["both Monte Carlo cases (1,000 runs), 2 workers"] == "13.0 s"
     assert "`scalar_step` 14.2x, `Guidance.step` 24.7x" in rows.values()
     values = " | ".join(rows.values())
     for figure in ("7.9x real time", "20.8x real time", "11.5x real time (factor 12)",
                    "p50 0.96 ms, p99 1.69 ms", "jitter p99 0.90 ms"):  # fmt: skip
         assert figure in values, (figure, rows)
-    without = dict(parse_markdown_rows(speed_block(_bench(mc_key, False)))[1:])
+    without = dict(parse_markdown_rows(speed_block(_bench(mc_key, False))))
     assert not any("real time" in v for v in without.values()), without

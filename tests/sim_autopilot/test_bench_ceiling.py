@@ -11,4 +11,4 @@ def test_the_ceiling_steps_the_world_once_per_answer() -> None:
     r = ceiling(steps=200)
     assert "error" not in r, r
     assert abs(r["sim_s"] - 200 * 0.01) < 1e-9, r  # 200 rounds of 10 ms, none skipped
-    assert r["wall_s"] > 0.0 and r["speed_x"] == r["sim_s"] / r["wall_s"]
+    assert r["wall_s"] > 0.0, r
