@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -161,10 +162,21 @@ def series_row(t: float, f: Formation, d: Decision) -> dict[str, float]:
     return {k: float(v) for k, v in row.items()}
 
 
-class CycleOut(NamedTuple):
-    setpoints: tuple[Setpoint, Setpoint]  # A's, B's
-    row: dict[str, float]
-    drawn: Drawn
+class CycleOut:
+    """A cycle's setpoints (A's, B's), and its records built only when asked for: the
+    mission sends first, then records (nothing of the series row on the way to the send)."""
+
+    def __init__(
+        self, setpoints: tuple[Setpoint, Setpoint], t: float, f: Formation, d: Decision,
+        drawn: Drawn,
+    ) -> None:  # fmt: skip
+        self.setpoints, self.drawn = setpoints, drawn
+        self._t, self._f, self._d = t, f, d
+
+    @cached_property
+    def row(self) -> dict[str, float]:
+        """The series row (`series_row`)."""
+        return series_row(self._t, self._f, self._d)
 
 
 def clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
@@ -251,13 +263,12 @@ class GuidanceCycle:
         cmd = self.guidance.step(g.xa, g.xva, g.xb, g.xvb, g.xp, g.xvp)
         d = cmd.decision
         a_u = np.array([float(d.a_ux), float(d.a_uy)])
-        row = series_row(t, f, d)
         setpoints = self.command(f, a_u, float(d.alpha), cmd.a_a, cmd.a_b, down, 0.0, dt)
         frame = drawn(
             self.case.link.L, m, g.p_u, d.S1, d.S_los, d.S_xi, eng.r, eng.theta, d.rho, d.e_xi,
             a_u, cmd.a_a, cmd.a_b,
         )  # fmt: skip
-        return CycleOut(setpoints, row, frame)
+        return CycleOut(setpoints, t, f, d, frame)
 
     def command(
         self, f: Formation, a_u: np.ndarray, alpha: float, a_a: np.ndarray, a_b: np.ndarray,

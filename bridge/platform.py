@@ -241,10 +241,15 @@ class PlatformFeed:
             return self._latest
 
     def fix(
-        self, frame: CommonFrame, now_us: int, max_extrapolation_s: float = 0.1
+        self,
+        frame: CommonFrame,
+        now_us: int,
+        max_extrapolation_s: float = 0.1,
+        state: PlatformState | None = None,
     ) -> PlatformFix | None:
-        """The latest state in `frame`, extrapolated to `now_us` (None before the first)."""
-        st = self.latest
+        """The latest state (or `state`, one already taken) in `frame`, extrapolated to
+        `now_us` (None before the first)."""
+        st = self.latest if state is None else state
         if st is None:
             return None
         age = (now_us - st.stamp_us) * 1e-6

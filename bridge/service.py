@@ -100,7 +100,6 @@ from guidance.gate import (
 )
 from guidance.gnss import GnssCorrection, at_time
 from guidance.latency import (
-    AccelEstimator,
     ClockSync,
     horizon_problem,
     platform_at_sample,
@@ -237,8 +236,6 @@ class Mission:
         self.terminal_hist: dict[str, list[float]] = {}
         # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
         # horizons, their history (summary), the raw (unpredicted) samples
-        self._accel = {link.name: AccelEstimator() for link in self.links}
-        self._accel_t = {link.name: -1 for link in self.links}
         self.ages: dict[str, float] = {}
         self.horizons: dict[str, float] = {}
         self.latency_hist: dict[str, list[float]] = {}
@@ -624,13 +621,10 @@ class Mission:
             baro = self.baro[link.name]  # guidance.baro: and its vertical wander
             pos[2], vel[2] = baro.down(float(pos[2])), baro.down_rate(float(vel[2]))
             raw += [pos, vel]
-            # velocity only: the acceleration estimated from successive velocity samples
-            # (`_accel`, reported) amplifies their noise, and predicting A and B with it
-            # broke a rigid link by 1.4 cm under load; over the horizons flown (< 0.4 s)
-            # a few m/s^2 are a few cm
-            if self._accel_t[link.name] != kin.t_boot_ms:
-                self._accel_t[link.name] = kin.t_boot_ms
-                self._accel[link.name].update(kin.t_boot_ms * 1e-3, vel)
+            # velocity only: an acceleration estimated from successive velocity samples
+            # (`guidance.latency.AccelEstimator`) amplifies their noise, and predicting A
+            # and B with it broke a rigid link by 1.4 cm under load; over the horizons
+            # flown (< 0.4 s) a few m/s^2 are a few cm
             acc = np.zeros(3)
             h = self.horizons.get(link.name, 0.0)
             if h > self.cfg.max_horizon_s:
@@ -747,15 +741,17 @@ class Mission:
             raise SafetyStop("platform: no state received" + self.feed.drop_note())
         if not finite_state(latest):
             raise SafetyStop(f"platform: non-finite state (seq {latest.seq})")
-        fix = self.feed.fix(self.frame, self.platform_now_us())
-        assert fix is not None
-        stale = safety.stale_platform(fix.age_s, self.cfg.platform_timeout_s)
+        now_us = self.platform_now_us()  # one state and one instant for the whole cycle
+        age_s = (now_us - latest.stamp_us) * 1e-6
+        stale = safety.stale_platform(age_s, self.cfg.platform_timeout_s)
         if stale is not None:
             raise SafetyStop(stale + self.feed.drop_note())
-        self._update_latency(fix.age_s)
+        self._update_latency(age_s)
         pos = self.frame.from_local(latest.origin, latest.pos_ned)
         self._platform_msg = (pos, latest.vel_ned.copy(), latest.acc_ned.copy())
-        if not self.cfg.latency_compensation:
+        if not self.cfg.latency_compensation:  # the feed's constant-acceleration fix
+            fix = self.feed.fix(self.frame, now_us, state=latest)
+            assert fix is not None
             return fix.pos, fix.vel, fix.acc
         h = self.horizons["platform"]
         why = horizon_problem("platform", h, self.cfg.max_horizon_s)
@@ -1268,11 +1264,13 @@ class Mission:
                 out = cycle.step(t, m, f, g, eng, target_down, self._cycle_dt)
                 self._notes()
                 self.stages.lap("guidance")  # and the setpoints built
-                for k, v in out.row.items():
-                    self.series.setdefault(k, []).append(v)
-                self.stages.lap("series")
-                self._send_pair(*out.setpoints)
-                self.stages.lap("setpoints_sent")
+                try:
+                    self._send_pair(*out.setpoints)
+                finally:  # the records after the send (CycleOut), kept if it refused
+                    self.stages.lap("setpoints_sent")
+                    for k, v in out.row.items():
+                        self.series.setdefault(k, []).append(v)
+                    self.stages.lap("series")
                 self._draw(t, out.drawn)
                 self.stages.lap("rerun")
                 return

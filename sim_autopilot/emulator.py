@@ -180,20 +180,36 @@ class Emulator:
                 with self._lock:
                     participants, _ = self._gate()
                 timeout = min(self._clock.wait(now, participants), 0.05)
-                readable, _, _ = select.select(socks, [], [], timeout)
+                if self.config.lockstep:  # the step waits for setpoints: read on arrival
+                    readable, _, _ = select.select(socks, [], [], timeout)
+                    t_read = self.t_us
+                else:  # real time: read just before the step, at its instant
+                    readable = self._read_at_step(socks, timeout)
+                    t_read = self.t_us + self.config.dt_us
                 with self._lock:
                     for s in readable:
                         eps = by_sock[s]
                         if len(eps) == 1:
-                            eps[0].drain(self.t_us)
+                            eps[0].drain(t_read)
                         else:
-                            drain_shared(s, eps, self.t_us)
+                            drain_shared(s, eps, t_read)
                     self._advance()
             except Exception:  # keep flying whatever a handler did; record it
                 msg = traceback.format_exc()
                 if len(self.errors) < 100:
                     self.errors.append(msg)
                 log.error("emulator loop error: %s", msg)
+
+    @staticmethod
+    def _read_at_step(socks: list[socket.socket], timeout: float) -> list[socket.socket]:
+        """Real time: sleep to the step, then what arrived meanwhile, like a flight
+        controller's fixed-rate loop. A datagram does not wake the emulator between steps,
+        so a client on this host is not preempted in its `sendto` by our parsing (measured
+        in docs/performance.md); the physics is the same, as a setpoint acts at the next
+        step either way; what is read is stamped with that step's time."""
+        if timeout > 0.0:
+            time.sleep(timeout)
+        return select.select(socks, [], [], 0.0)[0]
 
     def _advance(self) -> None:
         now = time.monotonic()

@@ -63,6 +63,7 @@ CAPABILITIES = (
 )
 FLIGHT_SW_VERSION = (1 << 24) | (16 << 16) | (0 << 8) | 255  # 1.16.0 official
 FORCE_MAGIC = 21196
+SECOND_ACK_US = 8_000  # PX4 v1.16 answers DO_SET_MODE a second time, ~8 ms after the first
 SENSORS = 0x3FFFFFFF & ~0  # gyro, accel, mag, baro, gps, ... all present
 PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 DATAGRAM_MAX = 1400  # bytes of frames per UDP datagram (under a 1500-byte Ethernet MTU)
@@ -128,7 +129,8 @@ class Endpoint:
         self.sent: dict[int, int] = {}
         self.received = 0
         self.rejected = 0
-        self.pending_acks: list[tuple[int, int, int, int]] = []
+        # answers due later: (due us, command, result, to sysid, to compid)
+        self.pending_acks: list[tuple[int, int, int, int, int]] = []
         self.sp_reject_reasons: dict[str, int] = {}
         self._batch: list[bytes] | None = None
 
@@ -249,10 +251,11 @@ class Endpoint:
         elif command == MSG.MAV_CMD_DO_SET_MODE:
             result = self._set_mode_params(p[0], p[1], p[2], t_us)
             if result == cm.ACCEPTED:
-                # PX4 v1.16 answers DO_SET_MODE twice (~8 ms apart): the second one next step.
+                # PX4 v1.16 answers DO_SET_MODE twice, ~8 ms apart
                 self.pending_acks.append(
-                    (command, result, msg.get_srcSystem(), msg.get_srcComponent())
-                )
+                    (t_us + SECOND_ACK_US, command, result, msg.get_srcSystem(),
+                     msg.get_srcComponent())
+                )  # fmt: skip
         elif command == MSG.MAV_CMD_NAV_TAKEOFF:
             alt = p[6]
             if math.isnan(alt):
@@ -450,9 +453,10 @@ class Endpoint:
                 self._sendto(chunk)
 
     def _due(self, t_us: int) -> None:
-        for command, result, sysid, compid in self.pending_acks:
+        due = [a for a in self.pending_acks if a[0] <= t_us]
+        self.pending_acks = [a for a in self.pending_acks if a[0] > t_us]
+        for _, command, result, sysid, compid in due:
             self.send(self.mav.command_ack_encode(command, result, 0, 0, sysid, compid))
-        self.pending_acks.clear()
         if self.node.commander.changed:
             self.heartbeat_now(t_us)
         for mid, interval in self.interval_us.items():
