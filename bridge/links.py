@@ -184,7 +184,8 @@ class Setpoint:
 
     def is_finite(self) -> bool:
         """Every position, velocity and acceleration component finite."""
-        return all(math.isfinite(x) for v in (self.pos, self.vel, self.acc) for x in v)
+        v = [*np.ravel(self.pos).tolist(), *np.ravel(self.vel).tolist()]
+        return all(map(math.isfinite, v + np.ravel(self.acc).tolist()))
 
 
 @dataclass
@@ -316,11 +317,14 @@ class AutopilotLink:
     def fileno(self) -> int:
         return self.conn.port.fileno()
 
-    def poll(self) -> int:
+    def poll(self, until: Callable[[], bool] | None = None) -> int:
         """Drain every pending message; returns how many were taken in (on a shared link:
-        every vehicle's, each routed to its own link)."""
+        every vehicle's, each routed to its own link). With `until`: stop as soon as it
+        holds after a LOCAL_POSITION_NED and no further datagram is waiting (a backlog is
+        still drained to the newest); the rest of that datagram stays in pymavlink's
+        buffer, taken in by the next poll."""
         if self.shared is not None:
-            return self.shared.poll()
+            return self.shared.poll(until)
         n = 0
         while True:
             try:
@@ -333,6 +337,8 @@ class AutopilotLink:
             n += 1
             self.traffic.received(msg)
             self._receive(msg)
+            if until is not None and _position_done(msg, until, self.conn.port):
+                break
         return n
 
     def _receive(self, msg: Any) -> None:
@@ -990,8 +996,9 @@ class SharedLink:
         self._addr = addr
         return data
 
-    def poll(self) -> int:
-        """Drain the connection; route every frame to its vehicle by source system."""
+    def poll(self, until: Callable[[], bool] | None = None) -> int:
+        """Drain the connection; route every frame to its vehicle by source system (with
+        `until`, as `AutopilotLink.poll`)."""
         n = 0
         while True:
             try:
@@ -1014,6 +1021,8 @@ class SharedLink:
                     _forget(self.conn, msg.get_type())
                 continue
             link._receive(msg)
+            if until is not None and _position_done(msg, until, self.conn.port):
+                break
         return n
 
     def _note(self, msg: Any) -> None:
@@ -1206,6 +1215,17 @@ def configure_streams(
         known = mavlink.mavlink_map.get(mid)
         out[known.msgname if known is not None else f"id {mid}"] = res.value
     return out
+
+
+def _position_done(msg: Any, until: Callable[[], bool], sock: Any) -> bool:
+    """A poll's early stop: just after a position sample was taken in, `until` holds and
+    nothing more waits on the socket."""
+    if msg.get_type() != "LOCAL_POSITION_NED" or not until():
+        return False
+    try:
+        return not select.select([sock], [], [], 0.0)[0]
+    except (OSError, ValueError):
+        return False
 
 
 def wait_readable(links: list[AutopilotLink], timeout: float) -> bool:

@@ -1021,9 +1021,12 @@ class Mission:
             return 0.0
         event = self._event_driven()
         earliest = (self._last_cycle_wall or 0.0) + RATE_CAP * self.cfg.dt
+        # event-driven: the newest pair complete is enough, the rest of its datagram is
+        # taken in after the send
+        pair_in = self._fresh_pair if event else None
         while True:
             for link in self.links:
-                link.poll()
+                link.poll(pair_in)
             now = time.monotonic()
             left = deadline - now
             if event and now >= earliest and self._fresh_pair():

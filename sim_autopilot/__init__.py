@@ -56,6 +56,16 @@ Vehicle start: on the ground, disarmed, in Hold (AUTO.LOITER), or with ``airborn
 OFFBOARD holding the start velocity and altitude as if a client had been streaming
 setpoints (without a client the offboard-loss failsafe follows after COM_OF_LOSS_T).
 
+Real time (the default)
+-----------------------
+Step k happens at wall time t0 + k dt. The sockets are read once per step, just before
+it, like a flight controller's fixed-rate loop: what arrived since the last step is
+handled and stamped with the step's time, then the world steps. A datagram does not wake
+the emulator between steps, so a client on the same host is not preempted in its
+``sendto`` by the emulator's parsing (docs/performance.md, "The real-time cycle"). A reply
+comes at most one step after its request; PX4's second DO_SET_MODE answer comes at the
+first step at least 8 ms after the first answer (as PX4 v1.16's, ~8 ms apart).
+
 Lockstep handshake (``lockstep=True`` / ``--lockstep``)
 -------------------------------------------------------
 Sim time advances only in steps of dt (default 10 ms); ``time_boot_ms`` of every message

@@ -8,6 +8,7 @@ wall times (the links' sockets are replaced by a wait that sleeps to the next ar
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from types import SimpleNamespace
 
 import numpy as np
@@ -32,13 +33,17 @@ class _Link:
     def arrive(self, at: float, stamp_ms: int) -> None:
         self.pending.append((at, stamp_ms))
 
-    def poll(self) -> int:
+    def poll(self, until: Callable[[], bool] | None = None) -> int:
+        """As `AutopilotLink.poll`: every arrived sample, or up to the one after which
+        `until` holds."""
         now, n = time.monotonic(), 0
         for at, stamp in list(self.pending):
             if at <= now:
                 self.kin = Kinematics(stamp, np.zeros(3), np.zeros(3), now)
                 self.pending.remove((at, stamp))
                 n += 1
+                if until is not None and until():
+                    break
         return n
 
 

@@ -247,3 +247,17 @@ def test_terminal_integral_removes_the_steady_offset_the_pd_law_leaves():
     assert float(np.hypot(*bounded.b)) <= 0.05 + 1e-12
     with pytest.raises(ValueError, match="ki"):
         TerminalIntegral(ki=2.5)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_setpoint_is_finite_checks_every_component(bad: float) -> None:
+    """A setpoint with any one non-finite position, velocity or acceleration component is
+    refused (`Setpoint.is_finite`, what `send_setpoint` checks before sending)."""
+    from bridge.links import Setpoint
+
+    assert Setpoint(0, np.array([1.0, -2.0, 3e30]), np.zeros(3), np.ones(3)).is_finite()
+    for field in ("pos", "vel", "acc"):
+        for i in range(3):
+            vecs = {k: np.array([0.5, -1.0, 2.0]) for k in ("pos", "vel", "acc")}
+            vecs[field][i] = bad
+            assert not Setpoint(0, **vecs).is_finite(), (field, i)

@@ -1,0 +1,73 @@
+"""`AutopilotLink.poll(until)`: the event-driven cycle takes in a datagram only up to the
+position sample that completes its pair, and a backlog still to the newest sample."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from bridge.links import AutopilotLink
+from tandem_cli.procs import free_port
+
+
+@pytest.fixture
+def wire():
+    port = free_port()
+    link = AutopilotLink(f"udpin:127.0.0.1:{port}", "A")
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(*msgs: mavlink.MAVLink_message) -> None:
+        tx.sendto(b"".join(m.pack(mav) for m in msgs), ("127.0.0.1", port))
+        time.sleep(0.02)  # on loopback: in the link's socket by then
+
+    send(
+        mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3
+        )
+    )
+    link.poll()
+    assert link.sysid == 1
+    yield link, send
+    tx.close()
+    link.close()
+
+
+def _position(t_ms: int) -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_local_position_ned_message(t_ms, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0)
+
+
+def _attitude(t_ms: int, yaw: float) -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_attitude_message(t_ms, 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
+
+
+def test_poll_until_leaves_the_rest_of_the_datagram_for_the_next_poll(wire) -> None:
+    link, send = wire
+    send(_position(100), _attitude(100, 0.5))
+    link.poll(until=lambda: True)
+    assert link.kin is not None and link.kin.t_boot_ms == 100
+    assert link.yaw_rad is None  # after the position in the same datagram: not yet
+    link.poll()
+    assert link.yaw_rad == pytest.approx(0.5)
+
+
+def test_poll_until_false_drains_everything(wire) -> None:
+    link, send = wire
+    send(_position(100), _attitude(100, 0.5))
+    link.poll(until=lambda: False)
+    assert link.kin is not None and link.kin.t_boot_ms == 100
+    assert link.yaw_rad == pytest.approx(0.5)
+
+
+def test_poll_until_drains_a_backlog_to_the_newest_sample(wire) -> None:
+    link, send = wire
+    send(_position(110), _attitude(110, 0.25))
+    send(_position(120), _attitude(120, 0.5))
+    link.poll(until=lambda: True)
+    assert link.kin is not None and link.kin.t_boot_ms == 120  # not stopped at 110
+    assert link.yaw_rad == pytest.approx(0.25)  # the newest datagram's rest: next poll
+    link.poll()
+    assert link.yaw_rad == pytest.approx(0.5)
