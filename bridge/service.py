@@ -234,8 +234,8 @@ class Mission:
         self._gate_limits = cfg.gate_limits
         self._smoother = GateSmoother()
         self.terminal_hist: dict[str, list[float]] = {}
-        # latency compensation: per-vehicle acceleration estimates, this cycle's ages and
-        # horizons, their history (summary), the raw (unpredicted) samples
+        # latency compensation: this cycle's ages and horizons, their history (summary),
+        # the raw (unpredicted) samples
         self.ages: dict[str, float] = {}
         self.horizons: dict[str, float] = {}
         self.latency_hist: dict[str, list[float]] = {}
