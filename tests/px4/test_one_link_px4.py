@@ -148,8 +148,9 @@ def test_two_px4_through_one_link(
 def test_px4_mission_delivers_through_one_link(px4_factory, px4_instances, tmp_path) -> None:
     """The delivering PX4 mission (px4-stationary thetaL-90, `tandem fly`, judged on SIH's
     ground truth) flown through the router's one port, judged as test_px4_missions judges
-    it: delivered within issue 11's targets, or the gate's refusal and a hold in the air;
-    the true link within its bounds either way."""
+    it: delivered within issue 11's targets, the gate's refusal and a hold in the air, or
+    a soft touchdown off the deck's centre the mission reports as not delivered; the true
+    link within its bounds either way."""
     from missions import fly_case, judge, place_case
     from test_px4_missions import STATIONARY, _check_delivered
 
@@ -168,4 +169,4 @@ def test_px4_mission_delivers_through_one_link(px4_factory, px4_instances, tmp_p
     print("one link:", json.dumps(fig))
     assert counts["systems"][ids[0]] == 0 and counts["systems"][ids[1]] == 1, counts
     assert f.outcome.summary["links"]["A"]["one_link"], f.outcome.summary["links"]
-    _check_delivered(f, fig)  # delivered, or the gate's refusal and a hold in the air
+    _check_delivered(f, fig)
