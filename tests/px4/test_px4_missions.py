@@ -33,12 +33,11 @@ APPROACH_BOUND_DEG = 6.0
 # 0.48 s after A, 3.2 deg); the bound stays the gate's 5 deg on estimates plus their error
 LINK_BOUND_DEG = 7.5
 # A soft touchdown off the deck's centre, which the mission itself reports as not
-# delivered ("landed off the deck's centre", bridge.terminal.landing_reason): in 3 of 7
-# one-link flights of 2026-12-23 (old code and new alike) one vehicle read its contact
-# 0.43-0.75 m above the deck's altitude and stood on it while the other descended 2.5-5 s
-# longer; the link stretched (1.91-2.16 m) and U's true touchdown range was 0.12-0.15 m.
-# Issue 11's 0.1 m holds for every flight the mission calls delivered; an honest refusal
-# must still have been soft and within this bound
+# delivered ("landed off the deck's centre", bridge.terminal.landing_reason): 3 of 8
+# one-link flights of 2026-12-23 (the code before and after that day's changes alike)
+# touched down 0.117-0.150 m off on SIH's truth (docs/one-link.md). Issue 11's 0.1 m holds
+# for every flight the mission calls delivered; an honest refusal must still have been
+# soft and within this bound
 OFF_CENTRE_BOUND_M = 0.2
 M1_LINK_WORST_BOUND_M = 1.5  # not issue 11's 0.4 m (see test_maneuvering_delivery_on_px4)
 # M1's approach on the truth: the gate's 2 deg on estimates (PX4_GATE_DEG) plus the
