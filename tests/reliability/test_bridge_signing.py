@@ -97,8 +97,9 @@ def test_a_bridge_with_the_wrong_key_is_refused_before_arming(tmp_path) -> None:
         assert not oc.delivered and oc.state == "ABORTED"
         assert "signed with another key" in oc.reason and "--signing-key" in oc.reason
         assert not any(emu.truth(i).armed for i in range(2))
-        # the emulator refused what the bridge sent (its heartbeats at least), silently
-        assert emu.stats(0)["signing"]["refused_bad_signature"] >= 1
+        # the emulator refused what the bridge sent (its heartbeats at least), silently; in
+        # real time it reads at its next step, so what came last may still be waiting
+        assert emu.wait_until(lambda e: e.stats(0)["signing"]["refused_bad_signature"] >= 1, 1.0)
         assert emu.stats(0)["signing"]["accepted_signed"] == 0
     finally:
         emu.stop()
