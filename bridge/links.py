@@ -184,8 +184,8 @@ class Setpoint:
 
     def is_finite(self) -> bool:
         """Every position, velocity and acceleration component finite."""
-        v = [*np.ravel(self.pos).tolist(), *np.ravel(self.vel).tolist()]
-        return all(map(math.isfinite, v + np.ravel(self.acc).tolist()))
+        xs = np.ravel(self.pos).tolist() + np.ravel(self.vel).tolist() + np.ravel(self.acc).tolist()
+        return all(map(math.isfinite, xs))  # plain floats: half the time of numpy scalars
 
 
 @dataclass

@@ -50,8 +50,8 @@ def _check_delivered(f, fig: dict[str, float]) -> None:
     """Delivered softly onto the deck within issue 11's targets, or else never onto the
     deck: the gate refused it and both vehicles confirmed a hold in the air, or landed
     softly off the deck's centre and reported so (OFF_CENTRE_BOUND_M; the test says which).
-    Never a touchdown outside the targets called delivered, a hold for any other reason, or a
-    formation off its ground-truth bounds. One target is not always met on PX4 SIH: the
+    Never a touchdown outside the targets called delivered, a hold for any other reason,
+    or a formation off its ground-truth bounds. One target is not always met on PX4 SIH: the
     approach angle. Judged over the last 3 m, where the line of sight has converged, the
     GNSS-corrected estimate of U is 3-9 cm off the truth across the track at its start
     (just after the braking) and about 0 at its end, so the truth's approach was -4.1 to

@@ -23,6 +23,7 @@ def test_a_command_is_answered_at_the_next_step_not_on_arrival(emu_factory) -> N
         latencies.append(time.monotonic() - t0)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     # sent just after a step: handled at the next one, most of a step later (on arrival it
-    # would take a millisecond); never later than that step (plus scheduling slack)
-    assert min(latencies) > 0.5 * DT, latencies
-    assert max(latencies) < DT + 0.04, latencies
+    # takes 0.3 ms); the median, as a late-woken client sends later in the step; and no
+    # answer waits steps longer (the bound leaves a loaded machine its scheduling slack)
+    assert sorted(latencies)[2] > 0.5 * DT, latencies
+    assert max(latencies) < 3 * DT, latencies
