@@ -15,6 +15,7 @@ setpoint is built: no UAV beyond a_max, U and the link inside their envelope (`c
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -164,19 +165,25 @@ def series_row(t: float, f: Formation, d: Decision) -> dict[str, float]:
 
 class CycleOut:
     """A cycle's setpoints (A's, B's), and its records built only when asked for: the
-    mission sends first, then records (nothing of the series row on the way to the send)."""
+    mission sends first, then records (nothing of the series row or the recorder's frame
+    on the way to the send)."""
 
     def __init__(
         self, setpoints: tuple[Setpoint, Setpoint], t: float, f: Formation, d: Decision,
-        drawn: Drawn,
+        draw: Callable[[], Drawn],
     ) -> None:  # fmt: skip
-        self.setpoints, self.drawn = setpoints, drawn
-        self._t, self._f, self._d = t, f, d
+        self.setpoints = setpoints
+        self._t, self._f, self._d, self._draw = t, f, d, draw
 
     @cached_property
     def row(self) -> dict[str, float]:
         """The series row (`series_row`)."""
         return series_row(self._t, self._f, self._d)
+
+    @cached_property
+    def drawn(self) -> Drawn:
+        """The recorder's frame (`drawn`)."""
+        return self._draw()
 
 
 def clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
@@ -264,11 +271,15 @@ class GuidanceCycle:
         d = cmd.decision
         a_u = np.array([float(d.a_ux), float(d.a_uy)])
         setpoints = self.command(f, a_u, float(d.alpha), cmd.a_a, cmd.a_b, down, 0.0, dt)
-        frame = drawn(
-            self.case.link.L, m, g.p_u, d.S1, d.S_los, d.S_xi, eng.r, eng.theta, d.rho, d.e_xi,
-            a_u, cmd.a_a, cmd.a_b,
-        )  # fmt: skip
-        return CycleOut(setpoints, t, f, d, frame)
+        L = self.case.link.L
+
+        def draw() -> Drawn:
+            return drawn(
+                L, m, g.p_u, d.S1, d.S_los, d.S_xi, eng.r, eng.theta, d.rho, d.e_xi, a_u,
+                cmd.a_a, cmd.a_b,
+            )  # fmt: skip
+
+        return CycleOut(setpoints, t, f, d, draw)
 
     def command(
         self, f: Formation, a_u: np.ndarray, alpha: float, a_a: np.ndarray, a_b: np.ndarray,

@@ -35,7 +35,7 @@ def stale_telemetry(name: str, age_s: float, timeout_s: float) -> str | None:
 
 
 def non_finite_telemetry(name: str, pos: np.ndarray, vel: np.ndarray) -> str | None:
-    if not all(math.isfinite(x) for v in (pos, vel) for x in v):
+    if not all(map(math.isfinite, [*np.ravel(pos).tolist(), *np.ravel(vel).tolist()])):
         return f"{name}: non-finite telemetry"
     return None
 

@@ -625,14 +625,13 @@ class Mission:
             # (`guidance.latency.AccelEstimator`) amplifies their noise, and predicting A
             # and B with it broke a rigid link by 1.4 cm under load; over the horizons
             # flown (< 0.4 s) a few m/s^2 are a few cm
-            acc = np.zeros(3)
             h = self.horizons.get(link.name, 0.0)
             if h > self.cfg.max_horizon_s:
                 why = horizon_problem(link.name, h, self.cfg.max_horizon_s)
                 if self.state in st.FLYING:
                     raise SafetyStop(str(why))
                 h = 0.0
-            pos, vel = predict(pos, vel, acc, h)
+            pos, vel = predict(pos, vel, None, h)
             out += [pos, vel]
         self._raw = tuple(raw)
         ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
@@ -1102,25 +1101,27 @@ class Mission:
             self._timesync()
             pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
             pa, va, pb, vb = self._positions()
-            self._record_latency()
-            m = self._on_deck_measured(Measured(pa, va, pb, vb, pp, vp, ap))
-            self._check_geometry(*self._on_deck(pa, pb, pp))
-            timer.lap("state")
-            if self.state == st.TAKEOFF:
-                self._takeoff_cycle(pa, pb, target_down, va, vb)
-            elif self.state in st.GUIDED:
-                t0 = time.perf_counter()
-                self._t_sent = None
-                self._guided_cycle(m, target_down)
-                self.timing["compute_s"].append(time.perf_counter() - t0)
-                if self._t_sent is not None:  # from the newer position sample to the send
-                    rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
-                    self.timing["latency_s"].append(self._t_sent - rx)
-                self.timing["jitter_s"].append(jitter)
-                if self.t_engage_s is not None:
-                    _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
-            elif self.state == st.LAND:
-                self._land_cycle(pa, va, pb, vb)
+            try:
+                m = self._on_deck_measured(Measured(pa, va, pb, vb, pp, vp, ap))
+                self._check_geometry(*self._on_deck(pa, pb, pp))
+                timer.lap("state")
+                if self.state == st.TAKEOFF:
+                    self._takeoff_cycle(pa, pb, target_down, va, vb)
+                elif self.state in st.GUIDED:
+                    t0 = time.perf_counter()
+                    self._t_sent = None
+                    self._guided_cycle(m, target_down)
+                    self.timing["compute_s"].append(time.perf_counter() - t0)
+                    if self._t_sent is not None:  # from the newer position sample to the send
+                        rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
+                        self.timing["latency_s"].append(self._t_sent - rx)
+                    self.timing["jitter_s"].append(jitter)
+                    if self.t_engage_s is not None:
+                        _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
+                elif self.state == st.LAND:
+                    self._land_cycle(pa, va, pb, vb)
+            finally:  # this cycle's ages and horizons: records, kept after the send
+                self._record_latency()
             self._flush_tlog()
             timer.lap("telemetry_log")
             if cfg.lockstep:  # the next step's clock now: its platform state comes back

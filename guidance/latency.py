@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.platform import Maneuver, rk4_step
+from guidance.platform import Maneuver, rk4_step_one
 
 PLATFORM_STEP_S = 0.01  # the publisher's own RK4 step
 
@@ -131,10 +131,14 @@ class _Fit:
 
 
 def predict(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, tau: float
+    p: np.ndarray, v: np.ndarray, a: np.ndarray | None, tau: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(p, v) after tau s at constant acceleration: p + v tau + a tau^2 / 2, v + a tau."""
-    p, v, a = (np.asarray(x, dtype=float) for x in (p, v, a))
+    """(p, v) after tau s at constant acceleration: p + v tau + a tau^2 / 2, v + a tau;
+    `a` None: at constant velocity (p + v tau, v)."""
+    p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
+    if a is None:
+        return p + v * tau, v.copy()
+    a = np.asarray(a, dtype=float)
     return p + v * tau + 0.5 * a * tau * tau, v + a * tau
 
 
@@ -167,16 +171,16 @@ def predict_platform(
     m = maneuver_of(v[:2], a[:2], speed_cap)
     n = max(1, math.ceil(tau / PLATFORM_STEP_S - 1e-9))
     dt = tau / n
-    px, py, vx, vy = p[0], p[1], v[0], v[1]
-    for _ in range(n):
-        px, py, vx, vy = rk4_step(px, py, vx, vy, m, dt)
-    speed = math.hypot(float(vx), float(vy))
-    p2, v2, a2 = p.copy(), v.copy(), a.copy()
-    p2[:2], v2[:2] = (float(px), float(py)), (float(vx), float(vy))
+    px, py, vx, vy = float(p[0]), float(p[1]), float(v[0]), float(v[1])
+    for _ in range(n):  # plain floats: one deck, every cycle (guidance.platform)
+        px, py, vx, vy = rk4_step_one(px, py, vx, vy, m, dt)
+    speed = math.hypot(vx, vy)
+    p[0], p[1], v[0], v[1] = px, py, vx, vy
     if speed > 1e-6:  # the same maneuver, in the turned frame
-        tx, ty = float(vx) / speed, float(vy) / speed
-        a2[:2] = (m.longitudinal * tx - m.lateral * ty, m.longitudinal * ty + m.lateral * tx)
-    return p2, v2, a2
+        tx, ty = vx / speed, vy / speed
+        a[0] = m.longitudinal * tx - m.lateral * ty
+        a[1] = m.longitudinal * ty + m.lateral * tx
+    return p, v, a
 
 
 def platform_at_sample(

@@ -74,6 +74,41 @@ def acceleration(
     return lon * tx - lat * ty, lon * ty + lat * tx
 
 
+def acceleration_one(vx: float, vy: float, m: Maneuver) -> tuple[float, float]:
+    """`acceleration` for one platform in plain floats (the bridge predicts one deck per
+    cycle: numpy's per-call cost on scalars was 40x the arithmetic)."""
+    speed = math.hypot(vx, vy)
+    if not speed > 1e-9:
+        return 0.0, 0.0
+    tx, ty = vx / speed, vy / speed
+    lon = 0.0 if (speed >= m.speed_cap and m.longitudinal > 0.0) else m.longitudinal
+    lat = m.lateral
+    return lon * tx - lat * ty, lon * ty + lat * tx
+
+
+def rk4_step_one(
+    px: float, py: float, vx: float, vy: float, m: Maneuver, dt: float
+) -> tuple[float, float, float, float]:
+    """`rk4_step` for one platform in plain floats (equal to it: tests/guidance)."""
+    if not (m.lateral or m.longitudinal):
+        return px + vx * dt, py + vy * dt, vx, vy
+    h = 0.5 * dt
+    a1x, a1y = acceleration_one(vx, vy, m)
+    v2x, v2y = vx + h * a1x, vy + h * a1y
+    a2x, a2y = acceleration_one(v2x, v2y, m)
+    v3x, v3y = vx + h * a2x, vy + h * a2y
+    a3x, a3y = acceleration_one(v3x, v3y, m)
+    v4x, v4y = vx + dt * a3x, vy + dt * a3y
+    a4x, a4y = acceleration_one(v4x, v4y, m)
+    k = dt / 6.0
+    return (
+        px + k * (vx + 2.0 * v2x + 2.0 * v3x + v4x),
+        py + k * (vy + 2.0 * v2y + 2.0 * v3y + v4y),
+        vx + k * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+        vy + k * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+    )
+
+
 def rk4_step(
     px: np.ndarray,
     py: np.ndarray,

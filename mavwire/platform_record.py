@@ -144,6 +144,6 @@ def decode_clock(data: bytes) -> tuple[int, int]:
 
 
 def finite_state(st: PlatformState) -> bool:
-    return all(
-        math.isfinite(float(x)) for v in (st.pos_ned, st.vel_ned, st.acc_ned) for x in v
-    ) and math.isfinite(st.a_max)
+    xs = [*np.ravel(st.pos_ned).tolist(), *np.ravel(st.vel_ned).tolist()]
+    xs += np.ravel(st.acc_ned).tolist()  # plain floats: checked every cycle
+    return all(map(math.isfinite, xs)) and math.isfinite(st.a_max)

@@ -3,7 +3,8 @@
 A profile is the platform's initial state (paper frame, X = North, Y = East, about the
 publisher's stated origin) and a list of maneuver segments (duration, lateral and
 longitudinal acceleration as in docs/parameters.md); the last segment lasts forever. The
-motion uses the reference simulator's model (`guidance.platform.rk4_step`, 10 ms steps).
+motion uses the reference simulator's model in 10 ms steps (`guidance.platform`: its
+one-platform path `rk4_step_one`, equal to the batched `rk4_step`).
 
 Clocks: in real time the publisher stamps UNIX time and publishes at `rate_hz`, moving
 from its own start, or (`engage_key`, `tandem platform --start-on-engage`) standing at
@@ -41,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from guidance.platform import Maneuver, acceleration, rk4_step
+from guidance.platform import Maneuver, acceleration_one, rk4_step_one
 from guidance.scenarios import Case
 from mavwire.geodetic import Geodetic
 from mavwire.platform_record import (
@@ -209,17 +210,19 @@ class PlatformModel:
                     self.k += 1
                     self.t = self.k * STEP_S
                     continue
-            px, py, vx, vy = rk4_step(self.p[0], self.p[1], self.v[0], self.v[1], m, STEP_S)
-            self.p = np.array([float(px), float(py)])
-            self.v = np.array([float(vx), float(vy)])
+            px, py, vx, vy = rk4_step_one(
+                float(self.p[0]), float(self.p[1]), float(self.v[0]), float(self.v[1]), m, STEP_S
+            )
+            self.p = np.array([px, py])
+            self.v = np.array([vx, vy])
             self.k += 1
             self.t = self.k * STEP_S
 
     def state(self, seq: int, stamp_us: int, clock: int, moving: bool = True) -> PlatformState:
         prof = self.profile
         if moving:
-            ax, ay = acceleration(self.v[0], self.v[1], self.maneuver())
-            vel, acc = self.v, np.array([float(ax), float(ay)])
+            ax, ay = acceleration_one(float(self.v[0]), float(self.v[1]), self.maneuver())
+            vel, acc = self.v, np.array([ax, ay])
         else:
             vel, acc = np.zeros(2), np.zeros(2)
         return PlatformState(

@@ -159,6 +159,18 @@ def test_predict_is_exact_for_constant_acceleration() -> None:
     np.testing.assert_allclose(predict(p0, v0, a, 0.0)[0], p0)
 
 
+def test_predict_without_acceleration_is_the_zero_acceleration_prediction() -> None:
+    """`a` None (the bridge's vehicles, velocity only) is a = 0, and the velocity returned
+    is a copy (the caller's sample is kept as it came)."""
+    p0, v0 = np.array([1.0, -2.0, -5.0]), np.array([20.0, 3.0, -0.4])
+    p, v = predict(p0, v0, None, 0.237)
+    pz, vz = predict(p0, v0, np.zeros(3), 0.237)
+    np.testing.assert_array_equal(p, pz)
+    np.testing.assert_array_equal(v, vz)
+    v[0] = 99.0
+    assert v0[0] == 20.0
+
+
 @pytest.mark.parametrize("m", [Maneuver(2.0, 0.0), Maneuver(-1.0, 0.8), Maneuver(0.0, -3.0)])
 def test_maneuver_of_inverts_the_platform_acceleration(m: Maneuver) -> None:
     v = np.array([12.0, -7.0])
