@@ -107,8 +107,10 @@ class Engagement(NamedTuple):
 
 
 def engagement(f: Formation, theta_d: float) -> Engagement:
-    r, theta, _r_dot, _theta_dot = (float(x) for x in relative_state(*f.p_u, *f.v_u, *f.xp, *f.xvp))
-    return Engagement(r, theta, float(wrap(theta - theta_d)), float(np.hypot(*(f.xvp - f.v_u))))
+    (xu, yu), (vxu, vyu) = f.p_u.tolist(), f.v_u.tolist()  # plain floats: the scalar path
+    (xp, yp), (vxp, vyp) = f.xp.tolist(), f.xvp.tolist()
+    r, theta, _r_dot, _theta_dot = relative_state(xu, yu, vxu, vyu, xp, yp, vxp, vyp)
+    return Engagement(r, theta, wrap(theta - theta_d), math.hypot(vxp - vxu, vyp - vyu))
 
 
 class Drawn(NamedTuple):
@@ -189,7 +191,8 @@ class CycleOut:
 def clamp(a: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
     """`a` scaled into the norm `limit`; and whether it had to be."""
     a = np.asarray(a, dtype=float)
-    n = float(np.hypot(a[0], a[1]))
+    x, y = a[:2].tolist()
+    n = math.hypot(x, y)
     if n <= limit:
         return a, False
     return a * (limit / n), True
@@ -295,7 +298,7 @@ class GuidanceCycle:
         fr, (oa, ob) = self.frame, self.origins
         env, a_max = self.guidance.plan.envelope, self.case.limits.a_max
         a_u, c_u = clamp(a_u, env.a_u_max)
-        alpha_c = float(np.clip(alpha, -env.alpha_max, env.alpha_max))
+        alpha_c = min(max(float(alpha), -env.alpha_max), env.alpha_max)
         a_a, c_a = clamp(a_a, a_max)
         a_b, c_b = clamp(a_b, a_max)
         if c_u or c_a or c_b or alpha_c != alpha:

@@ -53,6 +53,11 @@ class CommonFrame:
         """A position in this frame -> the frame anchored at `local_origin` (3-vector)."""
         return CommonFrame(local_origin).from_local(self.origin, ned)
 
+    def down_to_local(self, local_origin: Geodetic, down: float) -> float:
+        """A down in this frame -> the frame anchored at `local_origin` (`to_local`'s
+        third component: the origins' altitude difference, whatever the horizontal)."""
+        return float(down) + (local_origin.alt_m - self.origin.alt_m)
+
     def from_global(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """A WGS84 point -> this frame (3-vector)."""
         n, e = project(self.origin, lat_deg, lon_deg)

@@ -40,7 +40,7 @@ def accel_with_altitude(
     frame: CommonFrame, origin: Geodetic, a_xy: np.ndarray, down: float
 ) -> Setpoint:
     """Horizontal acceleration (paper frame), altitude held at common-frame `down`."""
-    z = frame.to_local(origin, np.array([0.0, 0.0, down]))[2]
+    z = frame.down_to_local(origin, down)
     return Setpoint(
         MASK_ACCEL_ALT, pos=np.array([0.0, 0.0, z]), acc=np.array([a_xy[0], a_xy[1], 0.0])
     )
@@ -75,7 +75,7 @@ def velocity_track(
 ) -> Setpoint:
     """Horizontal velocity + acceleration feed-forward (paper frame), altitude held at
     common-frame `down` with `v_down` feed-forward (PX4 takes the mix axis by axis)."""
-    z = frame.to_local(origin, np.array([0.0, 0.0, down]))[2]
+    z = frame.down_to_local(origin, down)
     return Setpoint(
         MASK_VA_ALT,
         pos=np.array([0.0, 0.0, z]),

@@ -45,6 +45,10 @@ def test_projection_round_trip_and_frames():
     assert p[0] == pytest.approx(10.0 + 111.2, abs=0.5)
     back = common.to_local(other, p)
     assert np.allclose(back, p_local, atol=1e-6)
+    # a down alone goes over as to_local's third component, wherever the point lies
+    for north, east in ((0.0, 0.0), (250.0, -80.0)):
+        full = common.to_local(other, np.array([north, east, -7.5]))
+        assert common.down_to_local(other, -7.5) == pytest.approx(full[2], abs=1e-12)
     home = Geodetic(*reproject(O, 5.0, 7.0), O.alt_m - 2.0)
     o = origin_from_home(home, np.array([5.0, 7.0, 2.0]))
     assert o.lat_deg == pytest.approx(O.lat_deg, abs=1e-9) and o.alt_m == pytest.approx(O.alt_m)
