@@ -63,7 +63,7 @@ from pymavlink import mavutil
 from bridge.frames import Geodetic, origin_from_home
 from guidance.gnss import fix_velocity
 from guidance.latency import ClockSync
-from mavwire import px4_params
+from mavwire import px4_params, setpoint_frame
 from mavwire.plausibility import implausible
 from mavwire.signing import LinkSigning, SigningPolicy, Verdict, frame_info
 
@@ -570,24 +570,15 @@ class AutopilotLink:
         mask, yaw = sp.type_mask, sp.yaw
         if self.hold_yaw_rad is not None and mask & YAW_IGNORE:
             mask, yaw = mask & ~YAW_IGNORE, self.hold_yaw_rad  # hold the heading
-        self._tx().set_position_target_local_ned_send(
-            int(t_boot_ms) & 0xFFFFFFFF,
-            self.sysid,
-            1,
-            mavlink.MAV_FRAME_LOCAL_NED,
-            mask,
-            float(p[0]),
-            float(p[1]),
-            float(p[2]),
-            float(v[0]),
-            float(v[1]),
-            float(v[2]),
-            float(a[0]),
-            float(a[1]),
-            float(a[2]),
-            float(yaw),
-            float(sp.yaw_rate),
-        )
+        values = [*np.ravel(p).tolist(), *np.ravel(v).tolist(), *np.ravel(a).tolist()]
+        values += (float(yaw), float(sp.yaw_rate))
+        mav = self._tx()  # one pass (mavwire.setpoint_frame): pymavlink's bytes
+        frame = setpoint_frame.encode(
+            mav, int(t_boot_ms) & 0xFFFFFFFF, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
+            values,
+        )  # fmt: skip
+        setpoint_frame.send(mav, frame)
+        self.traffic.sent(setpoint_frame.MSG_NAME, len(frame))
         return True
 
     def send_command(self, command: int, params: tuple[float, ...], confirmation: int = 0) -> None:
@@ -812,9 +803,12 @@ class Traffic:
         mav.send_callback, mav.send_callback_args, mav.send_callback_kwargs = self._sent, (), {}
 
     def _sent(self, msg: Any) -> None:
-        t = msg.get_type()
-        self.tx_bytes[t] += len(msg.get_msgbuf())
-        self.tx_frames[t] += 1
+        self.sent(msg.get_type(), len(msg.get_msgbuf()))
+
+    def sent(self, msg_type: str, nbytes: int) -> None:
+        """One frame sent (also for frames built without pymavlink's send)."""
+        self.tx_bytes[msg_type] += nbytes
+        self.tx_frames[msg_type] += 1
 
     def received(self, msg: Any) -> None:
         t = msg.get_type()
