@@ -72,7 +72,7 @@ def origin_from_home(home: Geodetic, home_local: np.ndarray) -> Geodetic:
 
 def ned_to_paper(v_ned: np.ndarray) -> np.ndarray:
     """The horizontal part of an NED vector as a paper-frame 2-vector (X = N, Y = E)."""
-    return np.array([float(v_ned[0]), float(v_ned[1])])
+    return np.array(v_ned[:2], dtype=float)
 
 
 def paper_to_ned(v_xy: np.ndarray, down: float = 0.0) -> np.ndarray:

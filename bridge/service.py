@@ -615,11 +615,13 @@ class Mission:
             if link.kin is None or link.origin is None:
                 raise SafetyStop(f"{link.name}: no position")
             kin = self._sample(link)
-            pos = self.frame.from_local(link.origin, kin.pos)
-            corr = self.gnss[link.name]  # guidance.gnss: the estimate's wander removed
-            pos, vel = corr.position(pos), corr.velocity(kin.vel.copy())
-            baro = self.baro[link.name]  # guidance.baro: and its vertical wander
-            pos[2], vel[2] = baro.down(float(pos[2])), baro.down_rate(float(vel[2]))
+            pn, pe, pd = self.frame.from_local(link.origin, kin.pos).tolist()
+            vn, ve, vd = np.ravel(kin.vel).tolist()
+            # guidance.gnss: the estimate's wander removed; guidance.baro: its vertical one
+            pn, pe, vn, ve = self.gnss[link.name].corrected(pn, pe, vn, ve)
+            baro = self.baro[link.name]
+            pos = np.array((pn, pe, baro.down(pd)))
+            vel = np.array((vn, ve, baro.down_rate(vd)))
             raw += [pos, vel]
             # velocity only: an acceleration estimated from successive velocity samples
             # (`guidance.latency.AccelEstimator`) amplifies their noise, and predicting A
@@ -1172,7 +1174,8 @@ class Mission:
 
     def _check_geometry(self, pa: np.ndarray, pb: np.ndarray) -> None:
         cfg = self.cfg
-        length = float(np.hypot(*(pa[:2] - pb[:2])))
+        (xa, ya), (xb, yb) = pa[:2].tolist(), pb[:2].tolist()
+        length = math.hypot(xa - xb, ya - yb)
         _raise(
             safety.stretched_link(length, self.case.link.L, cfg.link_tolerance_m, "link stretched")
         )

@@ -145,6 +145,14 @@ class GnssCorrection:
         v[:2] -= self.vel_offset
         return v
 
+    def corrected(
+        self, north: float, east: float, v_north: float, v_east: float
+    ) -> tuple[float, float, float, float]:
+        """`position` and `velocity` of one estimate on plain floats (the bridge, every
+        cycle): its horizontal position and velocity less the offsets."""
+        (on, oe), (von, voe) = self.offset.tolist(), self.vel_offset.tolist()
+        return north - on, east - oe, v_north - von, v_east - voe
+
 
 def fix_velocity(ground_speed_cms: int, cog_cdeg: int) -> np.ndarray | None:
     """GPS_RAW_INT's ground speed (cm/s) and course over ground (cdeg) as (north, east)

@@ -82,6 +82,20 @@ def test_corrected_state_keeps_other_components() -> None:
     assert p[2] == -10.0 and p[0] == pytest.approx(0.5)
 
 
+def test_corrected_on_floats_is_position_and_velocity() -> None:
+    """The bridge's per-cycle path (plain floats) gives what `position` and `velocity` do."""
+    c = GnssCorrection(min_fixes=1)
+    for k, fix in enumerate(([0.5, 2.5], [0.6, 2.4], [0.4, 2.7])):
+        v_est, v_fix = np.array([1.0, -0.5]), np.array([0.8, -0.4 + 0.1 * k])
+        c.update(0.2 * k, np.array([1.0, 2.0]), v_est, np.array(fix), v_fix)
+    assert np.any(c.offset != 0.0) and np.any(c.vel_offset != 0.0)
+    got = c.corrected(3.0, -4.0, 1.5, 0.25)
+    assert all(isinstance(x, float) for x in got)
+    want_p = c.position(np.array([3.0, -4.0, -1.0]))[:2]
+    want_v = c.velocity(np.array([1.5, 0.25, 0.0]))[:2]
+    assert got == (*want_p.tolist(), *want_v.tolist())
+
+
 def test_at_time_interpolates_inside_only() -> None:
     t = np.array([0.0, 1.0, 2.0])
     v = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 2.0]])
