@@ -564,13 +564,15 @@ class AutopilotLink:
 
     def send_setpoint(self, sp: Setpoint, t_boot_ms: int) -> bool:
         """Send one setpoint in LOCAL_NED; refuses (False) a non-finite one."""
-        if self.sysid is None or not sp.is_finite():
+        if self.sysid is None:
             return False
-        p, v, a = sp.pos, sp.vel, sp.acc
+        values = [*np.ravel(sp.pos).tolist(), *np.ravel(sp.vel).tolist()]
+        values += np.ravel(sp.acc).tolist()
+        if len(values) != 9 or not all(map(math.isfinite, values)):  # Setpoint.is_finite
+            return False
         mask, yaw = sp.type_mask, sp.yaw
         if self.hold_yaw_rad is not None and mask & YAW_IGNORE:
             mask, yaw = mask & ~YAW_IGNORE, self.hold_yaw_rad  # hold the heading
-        values = [*np.ravel(p).tolist(), *np.ravel(v).tolist(), *np.ravel(a).tolist()]
         values += (float(yaw), float(sp.yaw_rate))
         mav = self._tx()  # one pass (mavwire.setpoint_frame): pymavlink's bytes
         frame = setpoint_frame.encode(

@@ -711,9 +711,10 @@ class Mission:
         are in the setpoint already, `_veh` and the cycle's `offsets`)."""
         b = self.baro[link.name]
         if b.offset or b.vel_offset:
-            s = replace(s, pos=s.pos.copy(), vel=s.vel.copy())
-            s.pos[2] += b.offset
-            s.vel[2] += b.vel_offset
+            pos, vel = s.pos.copy(), s.vel.copy()
+            pos[2] += b.offset
+            vel[2] += b.vel_offset
+            s = Setpoint(s.type_mask, pos, vel, s.acc, s.yaw, s.yaw_rate)
         return link.send_setpoint(s, link.last_t_boot_ms)
 
     def _veh(self, link: AutopilotLink, pos: Any) -> np.ndarray:

@@ -1,11 +1,14 @@
-"""`AutopilotLink.poll(until)`: the event-driven cycle takes in a datagram only up to the
-position sample that completes its pair, and a backlog still to the newest sample."""
+"""`AutopilotLink` on a real socket: `poll(until)` (the event-driven cycle takes in a
+datagram only up to the position sample that completes its pair, and a backlog still to
+the newest sample) and `send_setpoint` (what reaches the vehicle, and what never does)."""
 
 from __future__ import annotations
 
+import math
 import socket
 import time
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -31,7 +34,7 @@ def wire():
     )
     link.poll()
     assert link.sysid == 1
-    yield link, send
+    yield link, send, tx
     tx.close()
     link.close()
 
@@ -45,7 +48,7 @@ def _attitude(t_ms: int, yaw: float) -> mavlink.MAVLink_message:
 
 
 def test_poll_until_leaves_the_rest_of_the_datagram_for_the_next_poll(wire) -> None:
-    link, send = wire
+    link, send, _ = wire
     send(_position(100), _attitude(100, 0.5))
     link.poll(until=lambda: True)
     assert link.kin is not None and link.kin.t_boot_ms == 100
@@ -55,7 +58,7 @@ def test_poll_until_leaves_the_rest_of_the_datagram_for_the_next_poll(wire) -> N
 
 
 def test_poll_until_false_drains_everything(wire) -> None:
-    link, send = wire
+    link, send, _ = wire
     send(_position(100), _attitude(100, 0.5))
     link.poll(until=lambda: False)
     assert link.kin is not None and link.kin.t_boot_ms == 100
@@ -63,7 +66,7 @@ def test_poll_until_false_drains_everything(wire) -> None:
 
 
 def test_poll_until_drains_a_backlog_to_the_newest_sample(wire) -> None:
-    link, send = wire
+    link, send, _ = wire
     send(_position(110), _attitude(110, 0.25))
     send(_position(120), _attitude(120, 0.5))
     link.poll(until=lambda: True)
@@ -71,3 +74,25 @@ def test_poll_until_drains_a_backlog_to_the_newest_sample(wire) -> None:
     assert link.yaw_rad == pytest.approx(0.25)  # the newest datagram's rest: next poll
     link.poll()
     assert link.yaw_rad == pytest.approx(0.5)
+
+
+def test_send_setpoint_sends_the_setpoint_and_refuses_a_non_finite_one(wire) -> None:
+    from bridge.links import Setpoint
+
+    link, _, tx = wire
+    tx.settimeout(1.0)
+    pos, vel, acc = np.array([1.0, -2.0, -5.0]), np.array([0.5, 0.0, 0.0]), np.zeros(3)
+    assert link.send_setpoint(Setpoint(3072, pos, vel, acc), 1234)
+    msg = mavlink.MAVLink(None, 1, 1).parse_char(tx.recv(512))
+    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == 1
+    assert (msg.time_boot_ms, msg.type_mask, msg.x, msg.y, msg.z, msg.vx) == (
+        1234, 3072, 1.0, -2.0, -5.0, 0.5,
+    )  # fmt: skip
+    tx.settimeout(0.1)
+    for bad in (math.nan, math.inf):
+        for field in ("pos", "vel", "acc"):
+            vecs = {"pos": pos.copy(), "vel": vel.copy(), "acc": acc.copy()}
+            vecs[field][2] = bad
+            assert not link.send_setpoint(Setpoint(3072, **vecs), 1235), field
+    with pytest.raises(TimeoutError):  # nothing was sent
+        tx.recv(512)
