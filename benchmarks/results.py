@@ -401,7 +401,11 @@ def _stack_rows(b: dict[str, Any]) -> list[list[str]]:
     if lat and jit:
         label = "real time (`tandem pil --realtime --law smooth`)"
         value = f"telemetry to setpoint p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms; "
-        rows.append([label, value + f"cycle jitter p99 {jit['p99']:.2f} ms"])
+        value += f"cycle jitter p99 {jit['p99']:.2f} ms"
+        sd = rt.get("start_delay_ms")
+        if sd:  # event-driven: the bridge's own part of the jitter
+            value += f" (the bridge's start after the completing sample p99 {sd['p99']:.2f} ms)"
+        rows.append([label, value])
     return rows
 
 

@@ -121,6 +121,7 @@ def realtime(
             "reason": s.get("reason"),
             "telemetry_to_setpoint_ms": _ms(t.get("latency_s")),
             "cycle_jitter_ms": _ms(t.get("jitter_s")),
+            "start_delay_ms": _ms(t.get("start_delay_s")),
             "compute_ms": _ms(t.get("compute_s")),
             "trigger": t.get("trigger"),
         }
@@ -273,6 +274,12 @@ def table(r: dict[str, Any]) -> list[str]:
             f" p99 {lat['p99']:.2f} max {lat['max']:.2f} ms; jitter p50 {jit['p50']:.2f} p99 "
             f"{jit['p99']:.2f} ms ({rt.get('trigger') or 'tick'})"
         )
+        sd = rt.get("start_delay_ms")
+        if sd:  # event-driven: the jitter is the samples' arrival's, this the bridge's part
+            lines.append(
+                f"  cycle start after the sample completing the pair: p50 {sd['p50']:.3f} p99 "
+                f"{sd['p99']:.3f} ms (the rest of the jitter is the vehicles' timing)"
+            )
     else:
         lines.append(f"real time: no timing ({rt.get('reason')})")
     px = r["px4_sih"]

@@ -98,7 +98,7 @@ from guidance.gate import (
     evaluate,
     on_deck_position,
 )
-from guidance.gnss import GnssCorrection, at_time
+from guidance.gnss import GnssCorrection, at_time_recent
 from guidance.latency import (
     ClockSync,
     horizon_problem,
@@ -196,7 +196,9 @@ class Mission:
         self.stop = _Stop()
         self.events: list[dict[str, Any]] = []
         self.series: dict[str, list[float]] = {}
-        self.timing: dict[str, list[float]] = {"compute_s": [], "latency_s": [], "jitter_s": []}
+        self.timing: dict[str, list[float]] = {
+            "compute_s": [], "latency_s": [], "jitter_s": [], "start_delay_s": [],
+        }  # fmt: skip
         self.stages = StageTimer()
         self.loop = LoopClock()
         self.triggers = dict.fromkeys(TRIGGERS, 0)
@@ -648,18 +650,16 @@ class Mission:
             hist, corr = link.kin_history, self.gnss[link.name]
             if link.origin is None or len(hist) < 2:
                 continue
-            h: np.ndarray | None = None
             for fix in link.gnss_fixes:  # every fix not yet used, oldest first
                 t = fix.t_s - self.cfg.gnss_delay_s
                 if corr.t_last is not None and t <= corr.t_last:
                     continue
-                h = np.asarray(hist) if h is None else h
-                est = at_time(h[:, 0], h[:, 1:], t)
+                est = at_time_recent(hist, t)  # from the newest end: t is recent
                 if est is None:
                     continue
                 est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
                 fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
-                corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
+                corr.update(t, est_pos[:2], np.array(est[2:4]), fix_pos[:2], fix.vel_ne)
 
     def _update_baro(self) -> None:
         """Each new barometer sample against the estimate at its time (guidance.baro): at
@@ -677,13 +677,12 @@ class Mission:
                 and newest_fix <= self._baro_fix[link.name]
             ):
                 continue  # nothing new (the hot path: called every cycle)
-            h = np.asarray(hist)
             for t, alt in link.baro:
                 if t <= self._baro_used[link.name]:
                     continue
-                est = at_time(h[:, 0], h[:, 1:], t)
+                est = at_time_recent(hist, t)  # from the newest end: t is recent
                 if est is None:
-                    if t > h[-1, 0]:
+                    if t > hist[-1][0]:
                         break  # the estimate at its time has not come yet
                     self._baro_used[link.name] = t
                     continue
@@ -1047,6 +1046,12 @@ class Mission:
         cfg = self.cfg
         return cfg.trigger == "telemetry" and not cfg.lockstep and cfg.setpoint_rate_hz is None
 
+    def _start_delay(self, t_start: float) -> float | None:
+        """The bridge's own part of an event-driven cycle's jitter: from the arrival of the
+        sample that completed the pair (the newer one) to the cycle's start (s)."""
+        rx = [link.kin.t_rx for link in self.links if link.kin is not None]
+        return t_start - max(rx) if len(rx) == len(self.links) else None
+
     def _fresh_pair(self) -> bool:
         """Both vehicles have a position sample newer than the one the last cycle used."""
         for link in self.links:
@@ -1076,9 +1081,11 @@ class Mission:
             if not cfg.lockstep and jitter > 0.5:
                 next_t = time.monotonic()
             t_cycle_wall = time.monotonic()
+            start_delay = None
             if event:  # the loop's own regularity: |period - dt|
                 last = self._last_cycle_wall
                 jitter = abs(t_cycle_wall - last - cfg.dt) if last is not None else 0.0
+                start_delay = self._start_delay(t_cycle_wall)
             self._last_cycle_wall = t_cycle_wall
             self._used_ms = {
                 link.name: link.kin.t_boot_ms for link in self.links if link.kin is not None
@@ -1119,6 +1126,8 @@ class Mission:
                         rx = max(link.kin.t_rx for link in self.links if link.kin is not None)
                         self.timing["latency_s"].append(self._t_sent - rx)
                     self.timing["jitter_s"].append(jitter)
+                    if start_delay is not None:
+                        self.timing["start_delay_s"].append(start_delay)
                     if self.t_engage_s is not None:
                         _raise(safety.timed_out(self.now_s() - self.t_engage_s, t_max))
                 elif self.state == st.LAND:

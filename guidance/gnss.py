@@ -12,13 +12,15 @@ EKF's own short-term change was no better a guide than that. At each fix the off
 the estimate at the fix's time minus the filtered state; between fixes the estimate's
 change carries the corrected state on. Fixes beyond a gate are outliers, counted and not
 used. The corrected state is estimate - offset; a setpoint for a true position p is
-p + offset in the vehicle's own estimate. `at_time` brings the estimate to the fix's time.
+p + offset in the vehicle's own estimate. `at_time` (`at_time_recent` on the bridge's history)
+brings the estimate to the fix's time.
 Horizontal 2-vectors in one frame, SI units; no I/O.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +33,25 @@ def at_time(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray | Non
         return None
     values = np.asarray(values, float)
     return np.array([np.interp(t, times, values[:, j]) for j in range(values.shape[1])])
+
+
+def at_time_recent(history: Sequence[Sequence[float]], t: float) -> list[float] | None:
+    """`at_time` on rows (time, values...), oldest first, searched from the newest end: a
+    recent instant's values without converting the whole history (the bridge asks for
+    one a fraction of a second back each cycle, of a 300-sample history). Interpolated
+    as `np.interp` does; None outside the history."""
+    n = len(history)
+    if n == 0 or not (history[0][0] <= t <= history[-1][0]):
+        return None
+    i = n - 1
+    while history[i][0] > t:  # stops: history[0][0] <= t
+        i -= 1
+    lo = history[i]
+    if lo[0] == t or i == n - 1:
+        return [float(x) for x in lo[1:]]
+    hi = history[i + 1]
+    dt = hi[0] - lo[0]
+    return [(b - a) / dt * (t - lo[0]) + a for a, b in zip(lo[1:], hi[1:], strict=True)]
 
 
 @dataclass

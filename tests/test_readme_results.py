@@ -120,6 +120,7 @@ def _bench(mc_key: str, stack: bool) -> dict:
             "realtime": {
                 "telemetry_to_setpoint_ms": {"p50": 0.961, "p99": 1.694},
                 "cycle_jitter_ms": {"p99": 0.904},
+                "start_delay_ms": {"p99": 0.087},
             },
         }
     return b
@@ -137,7 +138,8 @@ def test_speed_block_reports_each_figure_of_the_run(mc_key: str) -> None:
     assert "`scalar_step` 14.2x, `Guidance.step` 24.7x" in rows.values()
     values = " | ".join(rows.values())
     for figure in ("7.9x real time", "20.8x real time", "11.5x real time (factor 12)",
-                   "p50 0.96 ms, p99 1.69 ms", "jitter p99 0.90 ms"):  # fmt: skip
+                   "p50 0.96 ms, p99 1.69 ms", "jitter p99 0.90 ms",
+                   "completing sample p99 0.09 ms"):  # fmt: skip
         assert figure in values, (figure, rows)
     without = dict(parse_markdown_rows(speed_block(_bench(mc_key, False))))
     assert not any("real time" in v for v in without.values()), without

@@ -73,6 +73,9 @@ def test_cycle_starts_when_both_positions_are_in(monkeypatch) -> None:
     waited = time.monotonic() - t0
     assert m.triggers == {"telemetry": 1, "tick": 0}
     assert 0.05 <= waited < 1.5, waited  # after B's arrival, long before the tick
+    # the start delay runs from B's sample (the one that completed the pair), not A's
+    delay = Mission._start_delay(m, time.monotonic())
+    assert delay is not None and 0.0 <= delay < waited - 0.03, (delay, waited)
 
 
 def test_one_vehicle_silent_falls_back_to_the_tick(monkeypatch) -> None:
@@ -93,6 +96,9 @@ def test_rate_cap_holds_a_cycle_back(monkeypatch) -> None:
     Mission._wait_cycle(m, t0 + 2.0)
     assert m.triggers["telemetry"] == 1
     assert time.monotonic() - t0 >= RATE_CAP * DT
+    # held back by the cap: the start delay is the hold (the pair was in at t0)
+    delay = Mission._start_delay(m, time.monotonic())
+    assert delay is not None and delay >= RATE_CAP * DT - 0.002, delay
 
 
 @pytest.mark.parametrize("lockstep, rate, mode", [(True, None, False), (False, 20.0, False),

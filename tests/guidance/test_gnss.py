@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from guidance.gnss import GnssCorrection, at_time, fix_velocity
+from guidance.gnss import GnssCorrection, at_time, at_time_recent, fix_velocity
 
 
 def _flight(seed: int = 1, t_end: float = 60.0):
@@ -115,3 +115,22 @@ def test_bad_parameters_name_the_field() -> None:
         GnssCorrection(sigma_p=0.0)
     with pytest.raises(ValueError, match="propagate"):
         GnssCorrection(propagate="imu")
+
+
+def test_at_time_recent_is_at_time_on_the_bridges_history() -> None:
+    """The bridge's history (a deque of rows, oldest first): the search from the newest
+    end gives `at_time`'s interpolation at every instant inside, at each sample exactly,
+    and None outside; uneven sample spacing as a real link delivers it."""
+    from collections import deque
+
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.004, 0.03, 300))
+    values = rng.normal(size=(300, 6))
+    hist = deque((tuple([t, *v]) for t, v in zip(times, values, strict=True)), maxlen=300)
+    for t in [*rng.uniform(times[0], times[-1], 200), *times[[0, 1, 150, -2, -1]]]:
+        got, want = at_time_recent(hist, float(t)), at_time(times, values, float(t))
+        assert got is not None and want is not None
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+    for t in (times[0] - 1e-6, times[-1] + 1e-6):
+        assert at_time_recent(hist, float(t)) is None and at_time(times, values, t) is None
+    assert at_time_recent(deque(), 0.0) is None
