@@ -458,7 +458,8 @@ class AutopilotLink:
                     now,
                     msg.alt * 1e-3,
                 )
-                self.gnss_fixes.append(self.gnss)
+                if not self.gnss_fixes or self.gnss.t_s > self.gnss_fixes[-1].t_s:
+                    self.gnss_fixes.append(self.gnss)  # in time order, as the barometer's
         elif mtype == "ALTITUDE":
             t_s, alt = msg.time_usec * 1e-6, float(msg.altitude_monotonic)
             if math.isfinite(alt) and (not self.baro or t_s > self.baro[-1][0]):

@@ -44,10 +44,10 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, TypeVar
 
 import numpy as np
 
@@ -60,6 +60,7 @@ from bridge.links import (
     OFFBOARD,
     ON_GROUND,
     AutopilotLink,
+    GnssFix,
     Result,
     Setpoint,
     configure_streams,
@@ -165,6 +166,7 @@ class _Stop:
             signal.signal(s, h)
 
 
+T = TypeVar("T")
 RATE_CAP = 0.5  # event-driven: no cycle sooner than this many periods after the last
 DEADLINE = 1.5  # event-driven: the tick fallback, this many periods after the last cycle
 
@@ -650,10 +652,14 @@ class Mission:
             hist, corr = link.kin_history, self.gnss[link.name]
             if link.origin is None or len(hist) < 2:
                 continue
-            for fix in link.gnss_fixes:  # every fix not yet used, oldest first
-                t = fix.t_s - self.cfg.gnss_delay_s
-                if corr.t_last is not None and t <= corr.t_last:
-                    continue
+            delay = self.cfg.gnss_delay_s
+            after = -math.inf if corr.t_last is None else corr.t_last
+
+            def at(fix: GnssFix, delay: float = delay) -> float:
+                return fix.t_s - delay
+
+            for fix in _since(link.gnss_fixes, after, at):  # not yet used, oldest first
+                t = at(fix)
                 est = at_time_recent(hist, t)  # from the newest end: t is recent
                 if est is None:
                     continue
@@ -677,9 +683,7 @@ class Mission:
                 and newest_fix <= self._baro_fix[link.name]
             ):
                 continue  # nothing new (the hot path: called every cycle)
-            for t, alt in link.baro:
-                if t <= self._baro_used[link.name]:
-                    continue
+            for t, alt in _since(link.baro, self._baro_used[link.name], _sample_time):
                 est = at_time_recent(hist, t)  # from the newest end: t is recent
                 if est is None:
                     if t > hist[-1][0]:
@@ -695,8 +699,9 @@ class Mission:
                     corr.update(t, alt, down, float(est[5]))
             if self._baro_rest:
                 continue
-            for fix in link.gnss_fixes:  # oldest first; each once the barometer is past it
-                if fix.t_s <= self._baro_fix[link.name] or not math.isfinite(fix.alt_m):
+            # oldest first; each once the barometer is past it
+            for fix in _since(link.gnss_fixes, self._baro_fix[link.name], _fix_time):
+                if not math.isfinite(fix.alt_m):
                     continue
                 if corr.t_last is None or fix.t_s > corr.t_last:
                     break
@@ -1648,6 +1653,27 @@ class Mission:
         if self.rec is not None:
             self.rec.close()
         return summary
+
+
+def _since(entries: Sequence[T], after: float, time_of: Callable[[T], float]) -> list[T]:
+    """The entries of a time-ordered history (oldest first) newer than `after`, oldest
+    first, found from the newest end: each cycle asks for the few not yet used of up to
+    100 (walking the whole history was most of the state stage on PX4 SIH)."""
+    out = []
+    for e in reversed(entries):
+        if time_of(e) <= after:
+            break
+        out.append(e)
+    out.reverse()
+    return out
+
+
+def _fix_time(fix: GnssFix) -> float:
+    return fix.t_s
+
+
+def _sample_time(sample: tuple[float, float]) -> float:
+    return sample[0]
 
 
 def _raise(reason: str | None) -> None:

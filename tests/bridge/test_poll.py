@@ -96,3 +96,19 @@ def test_send_setpoint_sends_the_setpoint_and_refuses_a_non_finite_one(wire) -> 
             assert not link.send_setpoint(Setpoint(3072, **vecs), 1235), field
     with pytest.raises(TimeoutError):  # nothing was sent
         tx.recv(512)
+
+
+def test_gnss_fixes_are_kept_in_time_order(wire) -> None:
+    """A GPS_RAW_INT older than the newest fix held (a reordered datagram) is not kept:
+    the history the GNSS correction searches from its newest end stays in time order."""
+    link, send, _ = wire
+
+    def fix(t_us: int) -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_gps_raw_int_message(
+            t_us, 3, 473977420, 85455940, 488000, 100, 100, 0, 0, 10
+        )
+
+    for t_us in (1_000_000, 1_200_000, 1_100_000, 1_200_000, 1_400_000):
+        send(fix(t_us))
+        link.poll()
+    assert [f.t_s for f in link.gnss_fixes] == [1.0, 1.2, 1.4]

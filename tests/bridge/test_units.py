@@ -265,3 +265,17 @@ def test_setpoint_is_finite_checks_every_component(bad: float) -> None:
             vecs = {k: np.array([0.5, -1.0, 2.0]) for k in ("pos", "vel", "acc")}
             vecs[field][i] = bad
             assert not Setpoint(0, **vecs).is_finite(), (field, i)
+
+
+def test_since_is_the_entries_after_a_time_oldest_first() -> None:
+    """`_since` (the GNSS fixes and barometer samples not yet used, from the newest end)
+    is the plain filter over a time-ordered history, at every threshold."""
+    from collections import deque
+
+    from bridge.service import _since
+
+    hist = deque(((0.1 * k, float(k)) for k in range(100)), maxlen=100)
+    for after in (-math.inf, -1.0, 0.0, 0.05, 4.2, 9.85, 9.9, 10.0):
+        want = [e for e in hist if e[0] > after]
+        assert _since(hist, after, lambda e: e[0]) == want, after
+    assert _since(deque(), 0.0, lambda e: e[0]) == []
