@@ -601,17 +601,21 @@ class Mission:
         self.cycle.bind(self.frame, self.a.origin, self.b.origin)
         self._goto(st.PREFLIGHT, "connected", "both autopilots connected")
 
-    def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _positions(
+        self, update: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_A, v_A, p_B, v_B) in the common NED frame (3-vectors), each predicted to the
         moment the setpoint computed from it acts (`_update_latency`: its age + the
         uplink; by its velocity). Beyond
         `max_horizon_s` nothing is extrapolated: the state is stale, a safety stop. With
         compensation off, in lockstep both are brought to the newest vehicle clock with
         their velocities (A's and B's samples can be of different steps). The raw
-        samples stay in `_raw` (the touchdown is judged on them)."""
+        samples stay in `_raw` (the touchdown is judged on them). `update` False: the GNSS
+        and barometer corrections as they stand (the flight loop updates them after the
+        send, `_update_corrections`)."""
         assert self.frame is not None
-        self._update_gnss()
-        self._update_baro()
+        if update:
+            self._update_corrections()
         out, raw = [], []
         if not self.ages:
             self._update_latency()
@@ -643,6 +647,15 @@ class Mission:
         ga, gb = self.gnss[self.a.name], self.gnss[self.b.name]
         self.cycle.offsets = ((ga.offset, ga.vel_offset), (gb.offset, gb.vel_offset))
         return out[0], out[1], out[2], out[3]
+
+    def _update_corrections(self) -> None:
+        """The GNSS and barometer corrections (guidance.gnss, guidance.baro) brought up to
+        the samples received. Slow filters (time constants of 0.5 s and more): in the
+        flight loop a sample received in a cycle acts from the next one, and the work
+        (0.3 ms per cycle on PX4 SIH, most of it the barometer's fit) is off the path
+        from the vehicles' positions to the setpoints."""
+        self._update_gnss()
+        self._update_baro()
 
     def _update_gnss(self) -> None:
         """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
@@ -1115,7 +1128,7 @@ class Mission:
             self._check_links()
             self._timesync()
             pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
-            pa, va, pb, vb = self._positions()
+            pa, va, pb, vb = self._positions(update=False)  # the corrections: after the send
             try:
                 m = self._on_deck_measured(Measured(pa, va, pb, vb, pp, vp, ap))
                 self._check_geometry(*self._on_deck(pa, pb, pp))
@@ -1139,6 +1152,7 @@ class Mission:
                     self._land_cycle(pa, va, pb, vb)
             finally:  # this cycle's ages and horizons: records, kept after the send
                 self._record_latency()
+            self._update_corrections()  # what this cycle received, for the next one
             self._flush_tlog()
             timer.lap("telemetry_log")
             if cfg.lockstep:  # the next step's clock now: its platform state comes back
