@@ -652,7 +652,7 @@ class Mission:
         """The GNSS and barometer corrections (guidance.gnss, guidance.baro) brought up to
         the samples received. Slow filters (time constants of 0.5 s and more): in the
         flight loop a sample received in a cycle acts from the next one, and the work
-        (0.3 ms per cycle on PX4 SIH, most of it the barometer's fit) is off the path
+        (0.3-1.3 ms per cycle on PX4 SIH, most of it the barometer's fit) is off the path
         from the vehicles' positions to the setpoints."""
         self._update_gnss()
         self._update_baro()
