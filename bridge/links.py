@@ -182,10 +182,14 @@ class Setpoint:
     yaw: float = 0.0
     yaw_rate: float = 0.0
 
+    def components(self) -> list[float]:
+        """Position, velocity and acceleration as plain floats (x, y, z each)."""
+        xs: list[float] = np.ravel(self.pos).tolist() + np.ravel(self.vel).tolist()
+        return xs + np.ravel(self.acc).tolist()
+
     def is_finite(self) -> bool:
         """Every position, velocity and acceleration component finite."""
-        xs = np.ravel(self.pos).tolist() + np.ravel(self.vel).tolist() + np.ravel(self.acc).tolist()
-        return all(map(math.isfinite, xs))  # plain floats: half the time of numpy scalars
+        return all(map(math.isfinite, self.components()))  # plain floats: half numpy's time
 
 
 @dataclass
@@ -567,8 +571,7 @@ class AutopilotLink:
         """Send one setpoint in LOCAL_NED; refuses (False) a non-finite one."""
         if self.sysid is None:
             return False
-        values = [*np.ravel(sp.pos).tolist(), *np.ravel(sp.vel).tolist()]
-        values += np.ravel(sp.acc).tolist()
+        values = sp.components()
         if len(values) != 9 or not all(map(math.isfinite, values)):  # Setpoint.is_finite
             return False
         mask, yaw = sp.type_mask, sp.yaw

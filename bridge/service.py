@@ -661,16 +661,16 @@ class Mission:
         """Each new GNSS fix against the estimate at its time (guidance.gnss)."""
         if not self._gnss_on or self.frame is None:
             return
+        delay = self.cfg.gnss_delay_s
+
+        def at(fix: GnssFix) -> float:  # the instant the fix describes
+            return fix.t_s - delay
+
         for link in self.links:
             hist, corr = link.kin_history, self.gnss[link.name]
             if link.origin is None or len(hist) < 2:
                 continue
-            delay = self.cfg.gnss_delay_s
             after = -math.inf if corr.t_last is None else corr.t_last
-
-            def at(fix: GnssFix, delay: float = delay) -> float:
-                return fix.t_s - delay
-
             for fix in _since(link.gnss_fixes, after, at):  # not yet used, oldest first
                 t = at(fix)
                 est = at_time_recent(hist, t)  # from the newest end: t is recent
