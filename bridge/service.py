@@ -611,8 +611,7 @@ class Mission:
         compensation off, in lockstep both are brought to the newest vehicle clock with
         their velocities (A's and B's samples can be of different steps). The raw
         samples stay in `_raw` (the touchdown is judged on them). `update` False: the GNSS
-        and barometer corrections as they stand (the flight loop updates them after the
-        send, `_update_corrections`)."""
+        and barometer corrections as they stand."""
         assert self.frame is not None
         if update:
             self._update_corrections()
@@ -650,10 +649,10 @@ class Mission:
 
     def _update_corrections(self) -> None:
         """The GNSS and barometer corrections (guidance.gnss, guidance.baro) brought up to
-        the samples received. Slow filters (time constants of 0.5 s and more): in the
-        flight loop a sample received in a cycle acts from the next one, and the work
-        (0.3-1.3 ms per cycle on PX4 SIH, most of it the barometer's fit) is off the path
-        from the vehicles' positions to the setpoints."""
+        the samples received: before the cycle's positions (0.3-1.3 ms per cycle on PX4
+        SIH, most of it the barometer's fit). Moved after the send, a CI rehearsal's PX4
+        flight broke the true link by 0.90 m at touchdown: not established why, so the
+        order is back (docs/performance.md)."""
         self._update_gnss()
         self._update_baro()
 
@@ -1128,7 +1127,7 @@ class Mission:
             self._check_links()
             self._timesync()
             pp, vp, ap = self._platform()  # first: this cycle's ages and horizons
-            pa, va, pb, vb = self._positions(update=False)  # the corrections: after the send
+            pa, va, pb, vb = self._positions()
             try:
                 m = self._on_deck_measured(Measured(pa, va, pb, vb, pp, vp, ap))
                 self._check_geometry(*self._on_deck(pa, pb, pp))
@@ -1152,7 +1151,6 @@ class Mission:
                     self._land_cycle(pa, va, pb, vb)
             finally:  # this cycle's ages and horizons: records, kept after the send
                 self._record_latency()
-            self._update_corrections()  # what this cycle received, for the next one
             self._flush_tlog()
             timer.lap("telemetry_log")
             if cfg.lockstep:  # the next step's clock now: its platform state comes back
