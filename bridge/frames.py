@@ -58,6 +58,16 @@ class CommonFrame:
         third component: the origins' altitude difference, whatever the horizontal)."""
         return float(down) + (local_origin.alt_m - self.origin.alt_m)
 
+    def down_from_local(self, local_origin: Geodetic, down: float) -> float:
+        """A down in the frame anchored at `local_origin` -> this frame (`from_local`'s
+        third component, without the horizontal reprojection)."""
+        return float(down) + (self.origin.alt_m - local_origin.alt_m)
+
+    def down_of(self, alt_m: float) -> float:
+        """An altitude (m, as the origins') as a down in this frame (`from_global`'s third
+        component)."""
+        return self.origin.alt_m - float(alt_m)
+
     def from_global(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """A WGS84 point -> this frame (3-vector)."""
         n, e = project(self.origin, lat_deg, lon_deg)

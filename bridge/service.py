@@ -677,7 +677,7 @@ class Mission:
                     continue
                 est_pos = self.frame.from_local(link.origin, np.array([est[0], est[1], 0.0]))
                 fix_pos = self.frame.from_global(fix.lat_deg, fix.lon_deg, 0.0)
-                corr.update(t, est_pos[:2], np.array(est[2:4]), fix_pos[:2], fix.vel_ne)
+                corr.update(t, est_pos[:2], est[2:4], fix_pos[:2], fix.vel_ne)
 
     def _update_baro(self) -> None:
         """Each new barometer sample against the estimate at its time (guidance.baro): at
@@ -703,8 +703,7 @@ class Mission:
                     self._baro_used[link.name] = t
                     continue
                 self._baro_used[link.name] = t
-                local = np.array([est[0], est[1], est[4]])
-                down = float(self.frame.from_local(link.origin, local)[2])
+                down = self.frame.down_from_local(link.origin, est[4])
                 if self._baro_rest and not link.armed:
                     corr.rest(alt, down)
                 elif not self._baro_rest:
@@ -718,8 +717,7 @@ class Mission:
                 if corr.t_last is None or fix.t_s > corr.t_last:
                     break
                 self._baro_fix[link.name] = fix.t_s
-                d = float(self.frame.from_global(fix.lat_deg, fix.lon_deg, fix.alt_m)[2])
-                corr.fix(fix.t_s, d)
+                corr.fix(fix.t_s, self.frame.down_of(fix.alt_m))
 
     def _send(self, link: AutopilotLink, s: Setpoint) -> bool:
         """A setpoint in true (corrected) terms -> the vehicle's own estimate: its down and

@@ -8,27 +8,86 @@ drift over a two-minute flight). A flare judged on the estimate met the ground a
 descent speed (1.02 m/s true, a CI flight) or at twice the landing speed.
 
 `BaroCorrection` holds the estimate's vertical offsets from the barometer: calibrated at
-rest (`rest`: the barometer's reading and the estimate's down while the vehicle stands on
-the ground, averaged), then at each barometer sample (`update`) the true down is the
+rest (`rest`: the barometer's reading and the estimate's down while the vehicle stands
+on the ground, averaged), then at each barometer sample (`update`) the true down is the
 ground's down minus the barometer's climb since then; the offset is the estimate's down
 minus that, low-passed (`tau_s`). The vertical velocity offset compares the estimate's
-down rate with the barometer's over a window (a least-squares slope, centred), low-passed
-(`tau_v_s`). Each GNSS fix's altitude (`fix`) less the barometer's climb at its time is
-one more measurement of the ground, weighted against the estimate at rest (the estimate
-standing on the ground was 0.1-0.2 m off; 100 fixes of 0.5 m make 0.05 m). The corrected
-down is est - offset; a setpoint for a true down d is d + offset in the vehicle's own
-estimate (and a rate likewise). NED down, SI units; no I/O. Over a flight of minutes a
-barometer's weather drift (~0.1 m per minute at worst) is below its noise; over a long
-hover it would bias the ground's average, which nothing here detects.
+down rate with the barometer's over a window (a least-squares slope, centred, from
+running sums: `SlidingSlope`), low-passed (`tau_v_s`). Each GNSS fix's altitude (`fix`)
+less the barometer's climb at its time is one more measurement of the ground, weighted
+against the estimate at rest (the estimate standing on the ground was 0.1-0.2 m off; 100
+fixes of 0.5 m make 0.05 m). The corrected down is est - offset; a setpoint for a true
+down d is d + offset in the vehicle's own estimate (and a rate likewise). NED down, SI
+units; no I/O. Over a flight of minutes a barometer's weather drift (~0.1 m per minute
+at worst) is below its noise; over a long hover it would bias the ground's average,
+which nothing here detects.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from guidance.gnss import at_time_recent
+
+
+@dataclass
+class SlidingSlope:
+    """The rows (t, y, ...) of the last `span_s`, oldest first, and the least-squares slope
+    of y against t over them, per row in O(1): running sums of t, y, t^2 and t*y about a
+    reference row, rebuilt from the rows once a window's worth has passed, so that their
+    rounding cannot grow over a long flight. Equal to `slope_of` on the rows (tested)."""
+
+    span_s: float  # s
+    rows: deque[tuple[float, ...]] = field(default_factory=deque)
+    _ref_t: float = 0.0  # s, the sums' reference instant and value (cancellation)
+    _ref_y: float = 0.0
+    _st: float = 0.0  # sums of (t - ref_t), (y - ref_y), their squares and product
+    _sy: float = 0.0
+    _stt: float = 0.0
+    _sty: float = 0.0
+    _changes: int = 0  # rows added and removed since the sums were built
+
+    def push(self, row: tuple[float, ...]) -> None:
+        """A row newer than the last; the rows older than `span_s` before it leave."""
+        if not self.rows:
+            self._rebuild(row)
+        self._add(row, 1.0)
+        self.rows.append(row)
+        t_min = row[0] - self.span_s
+        while self.rows[0][0] < t_min:  # stops: the newest row is inside
+            self._add(self.rows.popleft(), -1.0)
+
+    def slope(self) -> float | None:
+        """dy/dt over the rows; None as `slope_of` (fewer than 5 rows, no time span)."""
+        n = len(self.rows)
+        if n < 5 or self.rows[-1][0] - self.rows[0][0] <= 0.0:
+            return None
+        if self._changes > 2 * n:
+            self._rebuild(self.rows[0])
+            for row in self.rows:
+                self._add(row, 1.0)
+        den = self._stt - self._st * self._st / n  # sum (t - mean t)^2
+        if den <= 0.0:
+            return None
+        return (self._sty - self._st * self._sy / n) / den
+
+    def _add(self, row: tuple[float, ...], sign: float) -> None:
+        dt, dy = row[0] - self._ref_t, row[1] - self._ref_y
+        self._st += sign * dt
+        self._sy += sign * dy
+        self._stt += sign * dt * dt
+        self._sty += sign * dt * dy
+        self._changes += 1
+
+    def _rebuild(self, ref: tuple[float, ...]) -> None:
+        self._ref_t, self._ref_y = ref[0], ref[1]
+        self._st = self._sy = self._stt = self._sty = 0.0
+        self._changes = 0
 
 
 @dataclass
@@ -53,7 +112,7 @@ class BaroCorrection:
     _t_last: float | None = None
     _off_init: bool = False
     _vel_init: bool = False
-    _win: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, true, est vz)
+    _win: SlidingSlope = field(init=False)  # (t, true down, est down rate) of window_s
     _hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=400))
     _fix_sum: float = 0.0
     _fix_n: int = 0
@@ -65,6 +124,7 @@ class BaroCorrection:
                 raise ValueError(f"{n}: must be finite and > 0 (got {v!r})")
         if self.min_rest < 1:
             raise ValueError(f"min_rest: must be >= 1 (got {self.min_rest!r})")
+        self._win = SlidingSlope(self.window_s)
 
     @property
     def calibrated(self) -> bool:
@@ -95,11 +155,10 @@ class BaroCorrection:
         calibration, outside the barometer's recent samples, non-finite, an outlier)."""
         if self._baro0 is None or not self._hist or not math.isfinite(fix_down):
             return False
-        ts = [h[0] for h in self._hist]
-        if not ts[0] <= t <= ts[-1]:
+        at = at_time_recent(self._hist, t)  # a fix is recent: searched from the newest end
+        if at is None:
             return False
-        baro = float(np.interp(t, ts, [h[1] for h in self._hist]))
-        g = fix_down + (baro - self._baro0)
+        g = fix_down + (at[0] - self._baro0)
         ground = self.ground_down
         if ground is not None and abs(g - ground) > self.gate_m:
             self.outliers += 1
@@ -148,14 +207,14 @@ class BaroCorrection:
             self.offset, self._off_init = raw, True
         else:
             self.offset += (raw - self.offset) * min(1.0, dt / self.tau_s)
-        self._win.append((t, true, est_vz))
-        while self._win and self._win[0][0] < t - self.window_s:
-            self._win.popleft()
-        slope = _slope(self._win)
+        self._win.push((t, true, est_vz))
+        slope = self._win.slope()
         if slope is not None:
-            mid = 0.5 * (self._win[0][0] + t)  # the slope's instant: the window's centre
-            vz_est = float(np.interp(mid, [w[0] for w in self._win], [w[2] for w in self._win]))
-            raw_v = vz_est - slope
+            rows = self._win.rows
+            mid = 0.5 * (rows[0][0] + t)  # the slope's instant: the window's centre
+            at = at_time_recent(rows, mid)
+            assert at is not None  # mid is inside the window
+            raw_v = at[1] - slope
             if not self._vel_init:
                 self.vel_offset, self._vel_init = raw_v, True
             else:
@@ -182,9 +241,9 @@ class BaroCorrection:
         }
 
 
-def _slope(win: deque[tuple[float, float, float]]) -> float | None:
-    """The least-squares slope of the window's true downs against time (m/s); None with
-    fewer than 5 samples."""
+def slope_of(win: Sequence[Sequence[float]]) -> float | None:
+    """The least-squares slope of the rows' y (second column) against t (first), m/s for
+    the barometer's downs; None with fewer than 5 samples or no time span."""
     if len(win) < 5:
         return None
     t = np.array([w[0] for w in win])

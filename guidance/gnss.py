@@ -54,6 +54,9 @@ def at_time_recent(history: Sequence[Sequence[float]], t: float) -> list[float] 
     return [(b - a) / dt * (t - lo[0]) + a for a, b in zip(lo[1:], hi[1:], strict=True)]
 
 
+_Axis = tuple[float, float, float, float, float]  # p, v, P_pp, P_pv, P_vv
+
+
 @dataclass
 class GnssCorrection:
     """Slow offsets of a local estimate from the GNSS fixes (position and velocity).
@@ -78,9 +81,10 @@ class GnssCorrection:
     fixes: int = 0
     outliers: int = 0
     _t_last: float | None = None
-    _est_last: np.ndarray | None = None
-    _x: np.ndarray | None = None  # (4,) p_n, p_e, v_n, v_e
-    _P: np.ndarray | None = None
+    _est_last: tuple[float, float, float, float] | None = None  # p_n, p_e, v_n, v_e
+    # per axis (north, east): (p, v, P_pp, P_pv, P_vv); the axes never couple (F, Q, H
+    # and R are block-diagonal by axis), so the 4-state filter is two 2-state ones
+    _axes: tuple[_Axis, _Axis] | None = None
 
     def __post_init__(self) -> None:
         if self.propagate not in ("cv", "estimate"):
@@ -93,61 +97,49 @@ class GnssCorrection:
     def update(
         self,
         t: float,
-        est_pos: np.ndarray,
-        est_vel: np.ndarray,
-        fix_pos: np.ndarray,
-        fix_vel: np.ndarray | None,
+        est_pos: Sequence[float],
+        est_vel: Sequence[float],
+        fix_pos: Sequence[float],
+        fix_vel: Sequence[float] | None,
     ) -> bool:
         """One fix at time t (s) with the estimate at that time; False if not used."""
         if self._t_last is not None and t <= self._t_last:
             return False  # the same fix again, or an older one
-        est = np.concatenate([np.asarray(est_pos, float)[:2], np.asarray(est_vel, float)[:2]])
-        zp = np.asarray(fix_pos, float)[:2]
-        if not (np.all(np.isfinite(est)) and np.all(np.isfinite(zp))):
+        est = (float(est_pos[0]), float(est_pos[1]), float(est_vel[0]), float(est_vel[1]))
+        zn, ze = float(fix_pos[0]), float(fix_pos[1])
+        if not all(math.isfinite(x) for x in (*est, zn, ze)):
             self.outliers += 1
             return False
-        if self._x is None or self._P is None or self._est_last is None:
-            x = np.concatenate([zp, est[2:] if fix_vel is None else np.asarray(fix_vel, float)])
-            P = np.diag([self.sigma_p**2] * 2 + [self.sigma_v**2] * 2)
+        zv = None if fix_vel is None else (float(fix_vel[0]), float(fix_vel[1]))
+        rp, rv = self.sigma_p**2, self.sigma_v**2
+        if self._axes is None or self._est_last is None:
+            v0 = est[2:] if zv is None else zv
+            axes = ((zn, v0[0], rp, 0.0, rv), (ze, v0[1], rp, 0.0, rv))
         else:
             dt = min(t - self._t_last, 2.0)
-            F = np.eye(4)
-            F[0, 2] = F[1, 3] = dt
             if self.propagate == "estimate":  # by the estimate's own change
-                x = self._x + (est - self._est_last)
-                Q = np.diag([self.q_p**2 * dt] * 2 + [self.q_v**2 * dt] * 2)
-            else:  # constant velocity, white acceleration of q_a
-                x = F @ self._x
-                q = self.q_a**2
-                Q = q * np.array(
-                    [
-                        [dt**4 / 4, 0, dt**3 / 2, 0],
-                        [0, dt**4 / 4, 0, dt**3 / 2],
-                        [dt**3 / 2, 0, dt**2, 0],
-                        [0, dt**3 / 2, 0, dt**2],
-                    ]
+                d = [e - e0 for e, e0 in zip(est, self._est_last, strict=True)]
+                qp, qv = self.q_p**2 * dt, self.q_v**2 * dt
+                axes = tuple(
+                    (p + d[k], v + d[k + 2], ppp + qp, ppv, pvv + qv)
+                    for k, (p, v, ppp, ppv, pvv) in enumerate(self._axes)
                 )
-            P = F @ self._P @ F.T + Q if self.propagate != "estimate" else self._P + Q
-            if float(np.hypot(*(zp - x[:2]))) > self.gate_m:
+            else:  # constant velocity, white acceleration of q_a
+                axes = tuple(_predict_cv(ax, dt, self.q_a**2) for ax in self._axes)
+            if math.hypot(zn - axes[0][0], ze - axes[1][0]) > self.gate_m:
                 self.outliers += 1
-                self._t_last, self._est_last, self._x, self._P = t, est, x, P
+                self._t_last, self._est_last, self._axes = t, est, axes
                 return False
-            if fix_vel is None:
-                H = np.eye(4)[:2]
-                z, R = zp, np.diag([self.sigma_p**2] * 2)
-            else:
-                H = np.eye(4)
-                z = np.concatenate([zp, np.asarray(fix_vel, float)[:2]])
-                R = np.diag([self.sigma_p**2] * 2 + [self.sigma_v**2] * 2)
-            S = H @ P @ H.T + R
-            K = P @ H.T @ np.linalg.inv(S)
-            x = x + K @ (z - H @ x)
-            P = (np.eye(4) - K @ H) @ P
-        self._t_last, self._est_last, self._x, self._P = t, est, x, P
+            axes = (
+                _correct(axes[0], zn, None if zv is None else zv[0], rp, rv),
+                _correct(axes[1], ze, None if zv is None else zv[1], rp, rv),
+            )
+        self._t_last, self._est_last, self._axes = t, est, axes
         self.fixes += 1
         if self.fixes >= self.min_fixes:
-            self.offset = est[:2] - x[:2]
-            self.vel_offset = est[2:] - x[2:]
+            (pn, vn, *_), (pe, ve, *_) = axes
+            self.offset = np.array([est[0] - pn, est[1] - pe])
+            self.vel_offset = np.array([est[2] - vn, est[3] - ve])
         return True
 
     @property
@@ -173,6 +165,41 @@ class GnssCorrection:
         cycle): its horizontal position and velocity less the offsets."""
         (on, oe), (von, voe) = self.offset.tolist(), self.vel_offset.tolist()
         return north - on, east - oe, v_north - von, v_east - voe
+
+
+def _predict_cv(ax: _Axis, dt: float, q: float) -> _Axis:
+    """One axis carried dt at constant velocity: x = F x, P = F P F' + Q, with F = [[1, dt],
+    [0, 1]] and Q of a white acceleration of variance q."""
+    p, v, ppp, ppv, pvv = ax
+    return (
+        p + v * dt,
+        v,
+        ppp + 2.0 * dt * ppv + dt * dt * pvv + q * dt**4 / 4.0,
+        ppv + dt * pvv + q * dt**3 / 2.0,
+        pvv + q * dt * dt,
+    )
+
+
+def _correct(ax: _Axis, zp: float, zv: float | None, rp: float, rv: float) -> _Axis:
+    """One axis corrected by a fix's position zp (variance rp) and, if known, its velocity
+    zv (variance rv): the Kalman gain K = P H' (H P H' + R)^-1, x += K (z - H x),
+    P = (I - K H) P, in closed form for the 2-state filter."""
+    p, v, a, b, d = ax  # P = [[a, b], [b, d]]
+    if zv is None:  # H = [1, 0]
+        k0, k1 = a / (a + rp), b / (a + rp)
+        y = zp - p
+        return p + k0 * y, v + k1 * y, a - k0 * a, b - k0 * b, d - k1 * b
+    det = (a + rp) * (d + rv) - b * b  # H = I: S = P + R
+    k00, k01 = (a * (d + rv) - b * b) / det, b * rp / det
+    k10, k11 = b * rv / det, (d * (a + rp) - b * b) / det
+    yp, yv = zp - p, zv - v
+    return (
+        p + k00 * yp + k01 * yv,
+        v + k10 * yp + k11 * yv,
+        a - (k00 * a + k01 * b),
+        b - (k00 * b + k01 * d),
+        d - (k10 * b + k11 * d),
+    )
 
 
 def fix_velocity(ground_speed_cms: int, cog_cdeg: int) -> np.ndarray | None:

@@ -49,6 +49,11 @@ def test_projection_round_trip_and_frames():
     for north, east in ((0.0, 0.0), (250.0, -80.0)):
         full = common.to_local(other, np.array([north, east, -7.5]))
         assert common.down_to_local(other, -7.5) == pytest.approx(full[2], abs=1e-12)
+        there = common.from_local(other, np.array([north, east, -3.0]))
+        assert common.down_from_local(other, -3.0) == pytest.approx(there[2], abs=1e-12)
+    lat, lon = reproject(O, 250.0, -80.0)
+    assert common.down_of(500.0) == pytest.approx(common.from_global(lat, lon, 500.0)[2])
+    assert common.down_of(500.0) == pytest.approx(O.alt_m - 500.0)
     home = Geodetic(*reproject(O, 5.0, 7.0), O.alt_m - 2.0)
     o = origin_from_home(home, np.array([5.0, 7.0, 2.0]))
     assert o.lat_deg == pytest.approx(O.lat_deg, abs=1e-9) and o.alt_m == pytest.approx(O.alt_m)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from guidance.baro import BaroCorrection
+from guidance.baro import BaroCorrection, SlidingSlope, slope_of
 
 BARO0 = 488.35  # the barometer's own reading on the ground (m): any offset
 GROUND = 0.4  # the ground's down in the common frame (m)
@@ -109,3 +109,39 @@ def test_parameters_are_checked_by_name() -> None:
         BaroCorrection(tau_s=0.0)
     with pytest.raises(ValueError, match="min_rest: must be >= 1"):
         BaroCorrection(min_rest=0)
+
+
+def test_the_batch_slope_is_the_least_squares_line() -> None:
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(100.0, 101.0, 40))
+    y = 2.5 - 0.7 * t + rng.normal(0.0, 0.1, t.size)
+    rows = list(zip(t.tolist(), y.tolist(), strict=True))
+    assert slope_of(rows) == pytest.approx(np.polyfit(t, y, 1)[0], rel=1e-9)
+    assert slope_of(rows[:4]) is None  # fewer than 5 samples
+    assert slope_of([(5.0, float(k)) for k in range(6)]) is None  # no time span
+
+
+@pytest.mark.parametrize("gaps", [False, True])
+def test_the_sliding_slope_equals_the_batch_fit_row_by_row(gaps: bool) -> None:
+    """SlidingSlope's running sums against `slope_of` on the same rows after every push:
+    20,000 irregular steps ten hours into a flight, at heights far from zero; with gaps
+    longer than the window (it empties and starts afresh) or without (only the rebuild
+    keeps the sums' rounding from growing: 40,000 updates)."""
+    rng = np.random.default_rng(7 + gaps)
+    fit, pushed = SlidingSlope(1.0), []
+    t, worst, undefined = 36000.0, 0.0, 0
+    for _ in range(20000):
+        t += 1.5 if gaps and rng.random() < 0.003 else float(rng.choice([0.005, 0.02, 0.05]))
+        y = -300.0 + 8.0 * math.sin(0.3 * t) + float(rng.normal(0.0, 0.08))
+        fit.push((t, y, 0.0))
+        pushed.append((t, y))
+        assert list(fit.rows) == [(a, b, 0.0) for a, b in pushed[-300:] if a >= t - 1.0]
+        ref, got = slope_of(fit.rows), fit.slope()
+        if ref is None:
+            assert got is None
+            undefined += 1
+            continue
+        assert got is not None
+        worst = max(worst, abs(got - ref))
+    assert worst < 1e-9, worst
+    assert (undefined > 4) == gaps  # beyond the first four rows: the emptied window

@@ -134,3 +134,60 @@ def test_at_time_recent_is_at_time_on_the_bridges_history() -> None:
     for t in (times[0] - 1e-6, times[-1] + 1e-6):
         assert at_time_recent(hist, float(t)) is None and at_time(times, values, t) is None
     assert at_time_recent(deque(), 0.0) is None
+
+
+class _MatrixFilter:
+    """The 4-state filter on (p_n, p_e, v_n, v_e) written with matrices, as the textbook
+    has it (the correction's first form): the reference its per-axis closed form must
+    equal."""
+
+    def __init__(self, c: GnssCorrection) -> None:
+        self.c, self.t, self.est, self.x, self.P = c, None, None, None, None
+
+    def update(self, t, est_pos, est_vel, fix_pos, fix_vel) -> tuple[np.ndarray, np.ndarray]:
+        c, est, zp = self.c, np.concatenate([est_pos, est_vel]), np.asarray(fix_pos)
+        if self.x is None:
+            self.x = np.concatenate([zp, est[2:] if fix_vel is None else fix_vel])
+            self.P = np.diag([c.sigma_p**2] * 2 + [c.sigma_v**2] * 2)
+        else:
+            dt = min(t - self.t, 2.0)
+            F = np.eye(4)
+            F[0, 2] = F[1, 3] = dt
+            if c.propagate == "estimate":
+                x = self.x + (est - self.est)
+                P = self.P + np.diag([c.q_p**2 * dt] * 2 + [c.q_v**2 * dt] * 2)
+            else:
+                G = np.array([[dt**2 / 2, 0], [0, dt**2 / 2], [dt, 0], [0, dt]])
+                x, P = F @ self.x, F @ self.P @ F.T + c.q_a**2 * G @ G.T
+            if np.hypot(*(zp - x[:2])) > c.gate_m:
+                self.t, self.est, self.x, self.P = t, est, x, P
+                return est[:2] - x[:2], est[2:] - x[2:]
+            H = np.eye(4)[:2] if fix_vel is None else np.eye(4)
+            z = zp if fix_vel is None else np.concatenate([zp, fix_vel])
+            R = np.diag(([c.sigma_p**2] * 2 + [c.sigma_v**2] * 2)[: len(z)])
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            self.x, self.P = x + K @ (z - H @ x), (np.eye(4) - K @ H) @ P
+        self.t, self.est = t, est
+        return est[:2] - self.x[:2], est[2:] - self.x[2:]
+
+
+@pytest.mark.parametrize("propagate", ["cv", "estimate"])
+def test_the_per_axis_filter_equals_the_matrix_filter(propagate: str) -> None:
+    """Fix by fix, with and without the fix's velocity, through outliers (a 5 m jump every
+    37th fix) and irregular intervals: the offsets equal the 4-state matrix filter's."""
+    ts, _, _, est_p, est_v, fix_p, fix_v = _flight(seed=4)
+    rng = np.random.default_rng(5)
+    ts = ts + np.cumsum(rng.uniform(0.0, 0.2, ts.size))
+    c, ref = GnssCorrection(propagate=propagate, min_fixes=1), None
+    ref = _MatrixFilter(c)
+    outliers = 0
+    for k, t in enumerate(ts):
+        zp = fix_p[k] + (np.array([5.0, -1.0]) if k % 37 == 36 else 0.0)
+        zv = None if k % 3 == 1 else fix_v[k]
+        used = c.update(t, est_p[k], est_v[k], zp, zv)
+        off, voff = ref.update(t, est_p[k], est_v[k], zp, zv)
+        outliers += not used
+        if used:
+            np.testing.assert_allclose(c.offset, off, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(c.vel_offset, voff, rtol=0, atol=1e-9)
+    assert outliers == c.outliers >= len(ts) // 37 - 1
