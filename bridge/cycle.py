@@ -334,20 +334,20 @@ class GuidanceCycle:
         ra: Any, rb: Any, dt: float,
     ) -> tuple[Any, Any]:  # fmt: skip
         """The keeper's setpoints (link feedback, drag feed-forward) and its records."""
-        kept = self.keeper.setpoints(ref, a_u, alpha, f.xa, f.xva, f.xb, f.xvb, dt)
+        kept = self.keeper.setpoints(ref, a_u, alpha, f.xa, f.xva, f.xb, f.xvb, dt, (ra, rb))
         info = self.keeper_info
         info["max_length_error_m"] = max(
             info.get("max_length_error_m", 0.0), abs(kept.length_error)
         )
         info["max_link_error_m"] = max(
-            info.get("max_link_error_m", 0.0), float(np.hypot(*kept.link_error))
+            info.get("max_link_error_m", 0.0), math.hypot(*kept.link_error.tolist())
         )
         (pa, va), (pb, vb) = self.offsets
-        row = (
-            self.t_now, *kept.link_error, *(kept.a.pos - ra.pos), *(kept.b.pos - rb.pos),
-            *pa, *pb, *va, *vb, *f.xa, *f.xb, *kept.a.pos, *kept.b.pos,
-        )  # fmt: skip
-        self.keeper_rows.append(tuple(float(x) for x in row))
+        row = np.concatenate((
+            kept.link_error, kept.a.pos - ra.pos, kept.b.pos - rb.pos, pa, pb, va, vb,
+            f.xa, f.xb, kept.a.pos, kept.b.pos,
+        ))  # fmt: skip
+        self.keeper_rows.append((self.t_now, *row.tolist()))
         return kept.a, kept.b
 
     def hold_formation(

@@ -47,6 +47,20 @@ def uav_velocities(
     return v_u + w * sigma * L * n, v_u - w * (1.0 - sigma) * L * n
 
 
+def uav_states_xy(
+    x: float, y: float, vx: float, vy: float, xi: float, omega: float, L: float, sigma: float
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """(x_A, y_A, vx_A, vy_A, x_B, y_B, vx_B, vy_B) of one state on plain floats
+    (ch8_eq:rau_rbu, eqn:compvab): `uav_positions` and `uav_velocities` without arrays, for
+    the real-time loop (tested equal to them)."""
+    c, s = math.cos(xi), math.sin(xi)
+    la, lb = sigma * L, (1.0 - sigma) * L
+    return (
+        x + la * c, y + la * s, vx - omega * la * s, vy + omega * la * c,
+        x - lb * c, y - lb * s, vx + omega * lb * s, vy - omega * lb * c,
+    )  # fmt: skip
+
+
 def uav_accelerations_xy(
     ax: np.ndarray,
     ay: np.ndarray,

@@ -25,12 +25,13 @@ composes them into both vehicles' position / velocity / acceleration setpoints. 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from guidance.allocation import equivalent_agent
+from guidance.allocation import equivalent_agent_xy
 from guidance.engagement import wrap
 from guidance.reference import FormationReference, UavReference
 
@@ -61,16 +62,16 @@ class KeeperGains:
                 raise ValueError(f"{n}: must be > 0 (got {getattr(self, n)!r})")
 
 
-def _bound(x: np.ndarray, limit: float) -> np.ndarray:
-    """x scaled into the norm `limit`."""
-    n = float(np.hypot(x[0], x[1]))
-    return x if n <= limit else x * (limit / n)
+def _bound_xy(x: float, y: float, limit: float) -> tuple[float, float]:
+    """`_bound` of one 2-vector on plain floats."""
+    n = math.hypot(x, y)
+    return (x, y) if n <= limit else (x * (limit / n), y * (limit / n))
 
 
 def close_reference(
     ref: FormationReference,
-    p_u: np.ndarray,
-    v_u: np.ndarray,
+    p_u: Sequence[float] | np.ndarray,
+    v_u: Sequence[float] | np.ndarray,
     xi: float,
     omega: float,
     gains: KeeperGains,
@@ -79,41 +80,62 @@ def close_reference(
     """`ref` pulled towards the measured formation (p_U, v_U, xi, omega) at rate k_pull
     and bounded to within max_offset_m, max_v_offset_mps, max_xi_offset of it (new object).
 
-    omega is pulled only together with xi (a link rate bound would fight the link law)."""
+    omega is pulled only together with xi (a link rate bound would fight the link law).
+    Plain floats: once a cycle in the real-time loop."""
     if not dt > 0.0:
         raise ValueError(f"dt: must be > 0 (got {dt!r})")
-    c = 1.0 - math.exp(-gains.k_pull * dt)
-    p_u, v_u = np.asarray(p_u, float), np.asarray(v_u, float)
-    dp = _bound((ref.p_u - p_u) * (1.0 - c), gains.max_offset_m)
-    dv = _bound((ref.v_u - v_u) * (1.0 - c), gains.max_v_offset_mps)
-    dxi = float(wrap(ref.xi - xi)) * (1.0 - c)
+    keep = math.exp(-gains.k_pull * dt)  # 1 - c: what is left of the offset after dt
+    (x, y), (vx, vy) = (float(p_u[0]), float(p_u[1])), (float(v_u[0]), float(v_u[1]))
+    (rx, ry), (rvx, rvy) = ref.p_u.tolist(), ref.v_u.tolist()
+    dx, dy = _bound_xy((rx - x) * keep, (ry - y) * keep, gains.max_offset_m)
+    dvx, dvy = _bound_xy((rvx - vx) * keep, (rvy - vy) * keep, gains.max_v_offset_mps)
+    dxi = float(wrap(ref.xi - float(xi))) * keep
     dxi = max(-gains.max_xi_offset, min(gains.max_xi_offset, dxi))
-    omega_ref = ref.omega + c * (omega - ref.omega)
+    omega_ref = ref.omega + (1.0 - keep) * (float(omega) - ref.omega)
     return FormationReference(
-        p_u + dp, v_u + dv, float(wrap(xi + dxi)), float(omega_ref), ref.L, ref.sigma
+        np.array((x + dx, y + dy)),
+        np.array((vx + dvx, vy + dvy)),
+        float(wrap(float(xi) + dxi)),
+        float(omega_ref),
+        ref.L,
+        ref.sigma,
     )
 
 
-def split(x: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+Pair = tuple[float, float]  # a paper-frame 2-vector on plain floats (x, y)
+
+
+def split(x: Sequence[float], sigma: float) -> tuple[Pair, Pair]:
     """A relative shift x of d = p_A - p_B shared so U = (1 - sigma) A + sigma B stays:
     dA = sigma x, dB = -(1 - sigma) x."""
-    x = np.asarray(x, float)
-    return sigma * x, -(1.0 - sigma) * x
+    x0, x1 = float(x[0]), float(x[1])
+    return (sigma * x0, sigma * x1), (-(1.0 - sigma) * x0, -(1.0 - sigma) * x1)
+
+
+def _pi(e: Pair, integral: Pair, kp: float, ki: float, i_max: float, out_max: float,
+        dt: float) -> tuple[Pair, Pair]:  # fmt: skip
+    """(out, integral): kp e + ki int(e), the integral's share bounded by i_max (anti-windup
+    by clamping), the output by out_max."""
+    if ki > 0.0:
+        ix, iy = _bound_xy(integral[0] + e[0] * dt, integral[1] + e[1] * dt, i_max / ki)
+    else:
+        ix = iy = 0.0
+    return _bound_xy(kp * e[0] + ki * ix, kp * e[1] + ki * iy, out_max), (ix, iy)
 
 
 class LinkCorrection(NamedTuple):
-    shift: np.ndarray  # relative position shift of d (m), before `split`
-    vel: np.ndarray  # relative velocity shift (m/s)
-    integral: np.ndarray  # next integral state (m s)
-    error: np.ndarray  # d_ref - d (m)
+    shift: Pair  # relative position shift of d (m), before `split`
+    vel: Pair  # relative velocity shift (m/s)
+    integral: Pair  # next integral state (m s)
+    error: Pair  # d_ref - d (m)
 
 
 def link_correction(
-    d_ref: np.ndarray,
-    dd_ref: np.ndarray,
-    d: np.ndarray,
-    dd: np.ndarray,
-    integral: np.ndarray,
+    d_ref: Sequence[float],
+    dd_ref: Sequence[float],
+    d: Sequence[float],
+    dd: Sequence[float],
+    integral: Sequence[float],
     gains: KeeperGains,
     dt: float,
 ) -> LinkCorrection:
@@ -121,20 +143,17 @@ def link_correction(
 
     shift = k_p e + k_i int(e) (the integral's share bounded by i_max_m, anti-windup by
     clamping), vel = k_v (dd_ref - dd); the total shift bounded by shift_max_m."""
-    e = np.asarray(d_ref, float) - np.asarray(d, float)
-    ev = np.asarray(dd_ref, float) - np.asarray(dd, float)
-    integ = np.asarray(integral, float) + e * dt
-    integ = _bound(integ, gains.i_max_m / gains.k_i) if gains.k_i > 0.0 else np.zeros(2)
-    shift = _bound(gains.k_p * e + gains.k_i * integ, gains.shift_max_m)
-    return LinkCorrection(shift, gains.k_v * ev, integ, e)
+    e = (float(d_ref[0]) - float(d[0]), float(d_ref[1]) - float(d[1]))
+    ev = (float(dd_ref[0]) - float(dd[0]), float(dd_ref[1]) - float(dd[1]))
+    g = gains
+    integ = (float(integral[0]), float(integral[1]))
+    shift, integ = _pi(e, integ, g.k_p, g.k_i, g.i_max_m, g.shift_max_m, dt)
+    return LinkCorrection(shift, (g.k_v * ev[0], g.k_v * ev[1]), integ, e)
 
 
-def drag_feedforward(
-    v: np.ndarray, drag_per_s: float, bias: np.ndarray | None = None
-) -> np.ndarray:
+def drag_feedforward(v: Sequence[float], drag_per_s: float, bias: Sequence[float]) -> Pair:
     """The acceleration a vehicle needs to cancel its linear drag at velocity v: k v + b."""
-    out = drag_per_s * np.asarray(v, float)
-    return out if bias is None else out + np.asarray(bias, float)
+    return drag_per_s * v[0] + bias[0], drag_per_s * v[1] + bias[1]
 
 
 class KeeperOutput(NamedTuple):
@@ -159,13 +178,6 @@ class FormationKeeper:
     integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
     integral_u: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
-    def _own(self, err: np.ndarray, integ: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """The common PI shift on U's position error (bounded, clamped integral)."""
-        g = self.gains
-        integ = integ + err * dt
-        integ = _bound(integ, g.abs_max_m / g.k_abs_i) if g.k_abs_i > 0.0 else np.zeros(2)
-        return _bound(g.k_abs_p * err + g.k_abs_i * integ, g.abs_max_m), integ
-
     def close(
         self,
         ref: FormationReference,
@@ -176,8 +188,12 @@ class FormationKeeper:
         dt: float,
     ) -> FormationReference:
         """The reference closed on the measured UAVs (`close_reference`)."""
-        p_u, v_u, xi, omega, _ = equivalent_agent(p_a, v_a, p_b, v_b, ref.sigma)
-        return close_reference(ref, p_u, v_u, float(xi), float(omega), self.gains, dt)
+        (xa, ya), (vxa, vya) = (float(p_a[0]), float(p_a[1])), (float(v_a[0]), float(v_a[1]))
+        (xb, yb), (vxb, vyb) = (float(p_b[0]), float(p_b[1])), (float(v_b[0]), float(v_b[1]))
+        x, y, vx, vy, xi, omega, _ = equivalent_agent_xy(
+            xa, ya, vxa, vya, xb, yb, vxb, vyb, ref.sigma
+        )
+        return close_reference(ref, (x, y), (vx, vy), xi, omega, self.gains, dt)
 
     def setpoints(
         self,
@@ -189,28 +205,47 @@ class FormationKeeper:
         p_b: np.ndarray,
         v_b: np.ndarray,
         dt: float,
+        refs: tuple[UavReference, UavReference] | None = None,
     ) -> KeeperOutput:
-        """Setpoints of A and B for the (already advanced) reference and its input."""
-        ra, rb = ref.uavs(a_u, alpha)
-        d = np.asarray(p_a, float) - np.asarray(p_b, float)
-        dd = np.asarray(v_a, float) - np.asarray(v_b, float)
+        """Setpoints of A and B for the (already advanced) reference and its input; `refs`:
+        its `uavs(a_u, alpha)` where the caller has them. Plain floats inside: once a
+        cycle in the real-time loop."""
+        ra, rb = ref.uavs(a_u, alpha) if refs is None else refs
+        g, sigma = self.gains, ref.sigma
+        (rxa, rya), (rvxa, rvya) = ra.pos.tolist(), ra.vel.tolist()
+        (rxb, ryb), (rvxb, rvyb) = rb.pos.tolist(), rb.vel.tolist()
+        xa, ya, vxa, vya = float(p_a[0]), float(p_a[1]), float(v_a[0]), float(v_a[1])
+        xb, yb, vxb, vyb = float(p_b[0]), float(p_b[1]), float(v_b[0]), float(v_b[1])
+        d, dd = (xa - xb, ya - yb), (vxa - vxb, vya - vyb)
         corr = link_correction(
-            ra.pos - rb.pos, ra.vel - rb.vel, d, dd, self.integral, self.gains, dt
+            (rxa - rxb, rya - ryb), (rvxa - rvxb, rvya - rvyb), d, dd, self.integral, g, dt
         )
-        self.integral = corr.integral
-        sa, sb = split(corr.shift, ref.sigma)
-        wa, wb = split(corr.vel, ref.sigma)
+        self.integral = np.array(corr.integral)
+        sa, sb = split(corr.shift, sigma)
+        wa, wb = split(corr.vel, sigma)
         # U's own error moves both alike (a translation: no internal force on a rigid
         # payload, no change of the link)
-        p_u = (1.0 - ref.sigma) * np.asarray(p_a, float) + ref.sigma * np.asarray(p_b, float)
-        ou, self.integral_u = self._own(ref.p_u - p_u, self.integral_u, dt)
-        sa, sb = sa + ou, sb + ou
-        acc_a = ra.acc + drag_feedforward(ra.vel + wa, self.drag_a, self.bias_a)
-        acc_b = rb.acc + drag_feedforward(rb.vel + wb, self.drag_b, self.bias_b)
-        out_a = UavReference(ra.pos + sa, ra.vel + wa, acc_a)
-        out_b = UavReference(rb.pos + sb, rb.vel + wb, acc_b)
-        length_err = float(np.hypot(*d)) - ref.L
-        return KeeperOutput(out_a, out_b, ref, corr.error, length_err)
+        (rux, ruy), iu = ref.p_u.tolist(), self.integral_u.tolist()
+        e_u = (rux - ((1.0 - sigma) * xa + sigma * xb), ruy - ((1.0 - sigma) * ya + sigma * yb))
+        ou, iu = _pi(e_u, iu, g.k_abs_p, g.k_abs_i, g.abs_max_m, g.abs_max_m, dt)
+        self.integral_u = np.array(iu)
+        va = (rvxa + wa[0], rvya + wa[1])
+        vb = (rvxb + wb[0], rvyb + wb[1])
+        fa = drag_feedforward(va, self.drag_a, self.bias_a.tolist())
+        fb = drag_feedforward(vb, self.drag_b, self.bias_b.tolist())
+        (axa, aya), (axb, ayb) = ra.acc.tolist(), rb.acc.tolist()
+        out_a = UavReference(
+            np.array((rxa + sa[0] + ou[0], rya + sa[1] + ou[1])),
+            np.array(va),
+            np.array((axa + fa[0], aya + fa[1])),
+        )
+        out_b = UavReference(
+            np.array((rxb + sb[0] + ou[0], ryb + sb[1] + ou[1])),
+            np.array(vb),
+            np.array((axb + fb[0], ayb + fb[1])),
+        )
+        length_err = math.hypot(*d) - ref.L
+        return KeeperOutput(out_a, out_b, ref, np.array(corr.error), length_err)
 
     def reset(self) -> None:
         self.integral = np.zeros(2)

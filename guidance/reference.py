@@ -25,8 +25,8 @@ import numpy as np
 from guidance.allocation import (
     equivalent_agent,
     uav_accelerations,
-    uav_positions,
-    uav_velocities,
+    uav_accelerations_xy,
+    uav_states_xy,
 )
 from guidance.controller import Plan
 from guidance.engagement import wrap
@@ -77,20 +77,24 @@ class FormationReference:
         self.omega = float(self.omega + alpha * dt)
 
     def uavs(self, a_u: np.ndarray, alpha: float) -> tuple[UavReference, UavReference]:
-        """Both UAVs' references, with a_U and alpha as the acceleration feed-forward."""
-        p_a, p_b = uav_positions(self.p_u, self.xi, self.L, self.sigma)
-        v_a, v_b = uav_velocities(self.v_u, self.xi, self.omega, self.L, self.sigma)
-        a_a, a_b = uav_accelerations(
-            np.asarray(a_u, float), self.xi, self.omega, alpha, self.L, self.sigma
+        """Both UAVs' references, with a_U and alpha as the acceleration feed-forward
+        (ch8_eq:rau_rbu, eqn:compvab, eqn:compamab on plain floats: three times a cycle)."""
+        (x, y), (vx, vy) = self.p_u.tolist(), self.v_u.tolist()
+        xi, omega, L, sigma = self.xi, self.omega, self.L, self.sigma
+        xa, ya, vxa, vya, xb, yb, vxb, vyb = uav_states_xy(x, y, vx, vy, xi, omega, L, sigma)
+        aax, aay, abx, aby = uav_accelerations_xy(
+            float(a_u[0]), float(a_u[1]), xi, omega, float(alpha), L, sigma
         )
-        return UavReference(p_a, v_a, a_a), UavReference(p_b, v_b, a_b)
+        return (
+            UavReference(np.array((xa, ya)), np.array((vxa, vya)), np.array((aax, aay))),
+            UavReference(np.array((xb, yb)), np.array((vxb, vyb)), np.array((abx, aby))),
+        )
 
     def tracking_error(self, p_a: np.ndarray, p_b: np.ndarray) -> float:
         """The larger of the two UAVs' distances from their reference positions."""
-        ra, rb = uav_positions(self.p_u, self.xi, self.L, self.sigma)
-        return max(
-            math.hypot(ra[0] - p_a[0], ra[1] - p_a[1]), math.hypot(rb[0] - p_b[0], rb[1] - p_b[1])
-        )
+        x, y = self.p_u.tolist()
+        xa, ya, _, _, xb, yb, _, _ = uav_states_xy(x, y, 0.0, 0.0, self.xi, 0.0, self.L, self.sigma)
+        return max(math.hypot(xa - p_a[0], ya - p_a[1]), math.hypot(xb - p_b[0], yb - p_b[1]))
 
 
 @dataclass

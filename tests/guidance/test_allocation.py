@@ -10,8 +10,10 @@ from guidance.allocation import (
     equivalent_agent,
     uav_accelerations,
     uav_positions,
+    uav_states_xy,
     uav_velocities,
 )
+from guidance.reference import FormationReference
 
 L, SIGMAS = 2.0, (0.5, 0.3, 0.8)
 
@@ -64,6 +66,30 @@ def test_one_state_equals_its_row_of_the_batch(sigma: float) -> None:
                 assert oa.shape == ob.shape == (2,)
                 np.testing.assert_allclose(oa, ba[i], rtol=1e-14, atol=1e-12)
                 np.testing.assert_allclose(ob, bb[i], rtol=1e-14, atol=1e-12)
+
+
+@pytest.mark.parametrize("sigma", SIGMAS)
+def test_the_plain_float_maps_equal_the_array_maps(sigma: float) -> None:
+    """`uav_states_xy` and the formation reference's `uavs` / `tracking_error` (plain
+    floats, the real-time loop's) against `uav_positions` / `uav_velocities` /
+    `uav_accelerations` over random states, angles all round."""
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        p_u, v_u, a_u = (rng.uniform(-100, 100, 2) for _ in range(3))
+        xi, omega, alpha = rng.uniform(-7, 7), rng.uniform(-1, 1), rng.uniform(-4, 4)
+        p_a, p_b = uav_positions(p_u, xi, L, sigma)
+        v_a, v_b = uav_velocities(v_u, xi, omega, L, sigma)
+        a_a, a_b = uav_accelerations(a_u, xi, omega, alpha, L, sigma)
+        got = uav_states_xy(*p_u, *v_u, xi, omega, L, sigma)
+        np.testing.assert_allclose(got, [*p_a, *v_a, *p_b, *v_b], rtol=1e-14, atol=1e-12)
+        ref = FormationReference(p_u, v_u, xi, omega, L, sigma)
+        ra, rb = ref.uavs(a_u, alpha)
+        for got_, want in ((ra, (p_a, v_a, a_a)), (rb, (p_b, v_b, a_b))):
+            for g, w in zip(got_, want, strict=True):
+                np.testing.assert_allclose(g, w, rtol=1e-14, atol=1e-12)
+        q_a, q_b = rng.uniform(-100, 100, 2), rng.uniform(-100, 100, 2)
+        want_err = max(np.hypot(*(p_a - q_a)), np.hypot(*(p_b - q_b)))
+        assert ref.tracking_error(q_a, q_b) == pytest.approx(want_err, rel=1e-12)
 
 
 @pytest.mark.parametrize("sigma", SIGMAS)

@@ -128,7 +128,7 @@ def test_close_reference_pulls_at_its_rate_and_wraps_the_angle() -> None:
 def test_split_keeps_u_and_realises_the_relative_shift() -> None:
     x = np.array([0.3, -0.7])
     for sigma in (0.0, 0.25, 0.5, 1.0):
-        da, db = split(x, sigma)
+        da, db = (np.array(v) for v in split(x, sigma))
         np.testing.assert_allclose((1 - sigma) * da + sigma * db, 0.0, atol=1e-15)
         np.testing.assert_allclose(da - db, x)
 
@@ -151,22 +151,47 @@ def test_link_correction_pi_and_its_bounds() -> None:
 
 
 def test_drag_feedforward() -> None:
-    np.testing.assert_allclose(drag_feedforward(np.array([3.0, -1.0]), 1.0), [3.0, -1.0])
-    np.testing.assert_allclose(
-        drag_feedforward(np.array([3.0, -1.0]), 0.5, np.array([0.1, 0.2])), [1.6, -0.3]
-    )
+    np.testing.assert_allclose(drag_feedforward((3.0, -1.0), 1.0, (0.0, 0.0)), [3.0, -1.0])
+    np.testing.assert_allclose(drag_feedforward((3.0, -1.0), 0.5, (0.1, 0.2)), [1.6, -0.3])
 
 
 def test_keeper_with_no_error_is_the_reference_plus_drag() -> None:
     ref = FormationReference(np.array([1.0, 2.0]), np.array([3.0, 0.0]), 0.4, 0.1, L, SIGMA)
     ra, rb = ref.uavs(np.array([0.5, 0.0]), 0.05)
-    k = FormationKeeper(drag_a=1.0, drag_b=0.5)
+    bias_b = np.array([0.1, -0.2])
+    k = FormationKeeper(drag_a=1.0, drag_b=0.5, bias_b=bias_b)
     out = k.setpoints(ref, np.array([0.5, 0.0]), 0.05, ra.pos, ra.vel, rb.pos, rb.vel, DT)
     np.testing.assert_allclose(out.a.pos, ra.pos)
     np.testing.assert_allclose(out.b.vel, rb.vel)
     np.testing.assert_allclose(out.a.acc, ra.acc + 1.0 * ra.vel)
-    np.testing.assert_allclose(out.b.acc, rb.acc + 0.5 * rb.vel)
+    np.testing.assert_allclose(out.b.acc, rb.acc + 0.5 * rb.vel + bias_b)
     assert out.length_error == pytest.approx(0.0, abs=1e-12)
+    given = k.setpoints(
+        ref, np.array([0.5, 0.0]), 0.05, ra.pos, ra.vel, rb.pos, rb.vel, DT, refs=(ra, rb)
+    )
+    for got, want in zip((*given.a, *given.b), (*out.a, *out.b), strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_keeper_shifts_a_and_b_about_u_for_the_link_and_alike_for_u() -> None:
+    """A link 0.2 m short: the link feedback moves A and B apart along it and leaves U
+    where it was; U 0.3 m off its reference: both move alike, the link unchanged."""
+    ref = FormationReference(np.array([1.0, 2.0]), np.zeros(2), 0.0, 0.0, L, SIGMA)
+    z = np.zeros(2)
+    ra, rb = ref.uavs(z, 0.0)
+    short = FormationKeeper(KeeperGains(k_i=0.0, k_abs_p=0.0, k_abs_i=0.0))
+    inward = np.array([0.1, 0.0])  # A and B each 0.1 m in from their ends of the link
+    pa, pb = ra.pos - inward, rb.pos + inward
+    out = short.setpoints(ref, z, 0.0, pa, z, pb, z, DT)
+    da, db = out.a.pos - ra.pos, out.b.pos - rb.pos
+    np.testing.assert_allclose(da - db, [1.5 * 0.2, 0.0], atol=1e-12)  # k_p e
+    np.testing.assert_allclose((1 - SIGMA) * da + SIGMA * db, 0.0, atol=1e-12)
+    np.testing.assert_allclose(out.link_error, [0.2, 0.0], atol=1e-12)
+    off = FormationKeeper(KeeperGains(k_p=0.0, k_i=0.0, k_v=0.0, k_abs_i=0.0))
+    east = np.array([0.0, 0.3])
+    out = off.setpoints(ref, z, 0.0, ra.pos + east, z, rb.pos + east, z, DT)
+    np.testing.assert_allclose(out.a.pos - ra.pos, [0.0, -0.5 * 0.3], atol=1e-12)
+    np.testing.assert_allclose(out.b.pos - rb.pos, [0.0, -0.5 * 0.3], atol=1e-12)
 
 
 def test_bad_gains_name_the_field() -> None:
