@@ -117,15 +117,17 @@ class GnssCorrection:
             axes = ((zn, v0[0], rp, 0.0, rv), (ze, v0[1], rp, 0.0, rv))
         else:
             dt = min(t - self._t_last, 2.0)
+            an, ae = self._axes
             if self.propagate == "estimate":  # by the estimate's own change
                 d = [e - e0 for e, e0 in zip(est, self._est_last, strict=True)]
                 qp, qv = self.q_p**2 * dt, self.q_v**2 * dt
-                axes = tuple(
-                    (p + d[k], v + d[k + 2], ppp + qp, ppv, pvv + qv)
-                    for k, (p, v, ppp, ppv, pvv) in enumerate(self._axes)
+                axes = (
+                    (an[0] + d[0], an[1] + d[2], an[2] + qp, an[3], an[4] + qv),
+                    (ae[0] + d[1], ae[1] + d[3], ae[2] + qp, ae[3], ae[4] + qv),
                 )
             else:  # constant velocity, white acceleration of q_a
-                axes = tuple(_predict_cv(ax, dt, self.q_a**2) for ax in self._axes)
+                q = self.q_a**2
+                axes = (_predict_cv(an, dt, q), _predict_cv(ae, dt, q))
             if math.hypot(zn - axes[0][0], ze - axes[1][0]) > self.gate_m:
                 self.outliers += 1
                 self._t_last, self._est_last, self._axes = t, est, axes
