@@ -178,7 +178,7 @@ def test_the_per_axis_filter_equals_the_matrix_filter(propagate: str) -> None:
     ts, _, _, est_p, est_v, fix_p, fix_v = _flight(seed=4)
     rng = np.random.default_rng(5)
     ts = ts + np.cumsum(rng.uniform(0.0, 0.2, ts.size))
-    c, ref = GnssCorrection(propagate=propagate, min_fixes=1), None
+    c = GnssCorrection(propagate=propagate, min_fixes=1)
     ref = _MatrixFilter(c)
     outliers = 0
     for k, t in enumerate(ts):
