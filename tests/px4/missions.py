@@ -8,6 +8,8 @@ platform's published state, and `judge` computes, from ground truth only:
 
 - link_rms_m / link_worst_m: | |A-B| - L | from engagement to touchdown,
 - touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
+- true_contact_A_s / _B_s, range_at_first_contact_m: each vehicle's first true contact with
+  the ground and U's range at the first of them,
 - link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
   true track of U while the range runs 3..0.15 m, guidance.gate.ApproachWindow, with
   approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
@@ -257,7 +259,9 @@ def judge(f: Flight) -> dict[str, float]:
                 )
                 out[f"approach_rel_speed{key}_mps"] = float(np.hypot(*(vu - vp)))
     # each vehicle's true descent onto the ground (SIH's deck): the fastest over the 0.5 s
-    # before its first true contact after engagement
+    # before its first true contact after engagement; when that was, and U's range at the
+    # first of the two (U drifting while one vehicle stands on the deck: docs/formation.md)
+    contacts = []
     for name, i in (("A", 0), ("B", 1)):
         ss = [smp for j, smp in f.truth if j == i]
         ground = ss[0].ned[2]  # at rest on the ground before take-off
@@ -265,7 +269,12 @@ def judge(f: Flight) -> dict[str, float]:
             if smp.wall_s > t_eng and ground - smp.ned[2] < 0.03:
                 before = [q.vel_ned[2] for q in ss[: k + 1] if q.wall_s >= smp.wall_s - 0.5]
                 out[f"true_descent_{name}_mps"] = float(max(before))
+                out[f"true_contact_{name}_s"] = smp.wall_s - t_eng
+                contacts.append(smp.wall_s)
                 break
+    if contacts:
+        k = int(np.argmin(np.abs(t - min(contacts))))
+        out["range_at_first_contact_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
     if t_td is not None:
         k = int(np.argmin(np.abs(t - t_td)))
         out["t_touchdown_s"] = t_td - t_eng
