@@ -62,8 +62,16 @@ class KeeperGains:
                 raise ValueError(f"{n}: must be > 0 (got {getattr(self, n)!r})")
 
 
-def _bound_xy(x: float, y: float, limit: float) -> tuple[float, float]:
-    """`_bound` of one 2-vector on plain floats."""
+Pair = tuple[float, float]  # a paper-frame 2-vector on plain floats (x, y)
+
+
+def _pair(v: Sequence[float] | np.ndarray) -> Pair:
+    """A 2-vector (array, tuple) as two plain floats."""
+    return float(v[0]), float(v[1])
+
+
+def _bound_xy(x: float, y: float, limit: float) -> Pair:
+    """(x, y) scaled into the norm `limit`."""
     n = math.hypot(x, y)
     return (x, y) if n <= limit else (x * (limit / n), y * (limit / n))
 
@@ -85,7 +93,7 @@ def close_reference(
     if not dt > 0.0:
         raise ValueError(f"dt: must be > 0 (got {dt!r})")
     keep = math.exp(-gains.k_pull * dt)  # 1 - c: what is left of the offset after dt
-    (x, y), (vx, vy) = (float(p_u[0]), float(p_u[1])), (float(v_u[0]), float(v_u[1]))
+    (x, y), (vx, vy) = _pair(p_u), _pair(v_u)
     (rx, ry), (rvx, rvy) = ref.p_u.tolist(), ref.v_u.tolist()
     dx, dy = _bound_xy((rx - x) * keep, (ry - y) * keep, gains.max_offset_m)
     dvx, dvy = _bound_xy((rvx - vx) * keep, (rvy - vy) * keep, gains.max_v_offset_mps)
@@ -102,13 +110,10 @@ def close_reference(
     )
 
 
-Pair = tuple[float, float]  # a paper-frame 2-vector on plain floats (x, y)
-
-
 def split(x: Sequence[float], sigma: float) -> tuple[Pair, Pair]:
     """A relative shift x of d = p_A - p_B shared so U = (1 - sigma) A + sigma B stays:
     dA = sigma x, dB = -(1 - sigma) x."""
-    x0, x1 = float(x[0]), float(x[1])
+    x0, x1 = _pair(x)
     return (sigma * x0, sigma * x1), (-(1.0 - sigma) * x0, -(1.0 - sigma) * x1)
 
 
@@ -143,11 +148,11 @@ def link_correction(
 
     shift = k_p e + k_i int(e) (the integral's share bounded by i_max_m, anti-windup by
     clamping), vel = k_v (dd_ref - dd); the total shift bounded by shift_max_m."""
-    e = (float(d_ref[0]) - float(d[0]), float(d_ref[1]) - float(d[1]))
-    ev = (float(dd_ref[0]) - float(dd[0]), float(dd_ref[1]) - float(dd[1]))
+    (rx, ry), (x, y) = _pair(d_ref), _pair(d)
+    (rvx, rvy), (vx, vy) = _pair(dd_ref), _pair(dd)
+    e, ev = (rx - x, ry - y), (rvx - vx, rvy - vy)
     g = gains
-    integ = (float(integral[0]), float(integral[1]))
-    shift, integ = _pi(e, integ, g.k_p, g.k_i, g.i_max_m, g.shift_max_m, dt)
+    shift, integ = _pi(e, _pair(integral), g.k_p, g.k_i, g.i_max_m, g.shift_max_m, dt)
     return LinkCorrection(shift, (g.k_v * ev[0], g.k_v * ev[1]), integ, e)
 
 
@@ -188,8 +193,7 @@ class FormationKeeper:
         dt: float,
     ) -> FormationReference:
         """The reference closed on the measured UAVs (`close_reference`)."""
-        (xa, ya), (vxa, vya) = (float(p_a[0]), float(p_a[1])), (float(v_a[0]), float(v_a[1]))
-        (xb, yb), (vxb, vyb) = (float(p_b[0]), float(p_b[1])), (float(v_b[0]), float(v_b[1]))
+        (xa, ya), (vxa, vya), (xb, yb), (vxb, vyb) = map(_pair, (p_a, v_a, p_b, v_b))
         x, y, vx, vy, xi, omega, _ = equivalent_agent_xy(
             xa, ya, vxa, vya, xb, yb, vxb, vyb, ref.sigma
         )
@@ -214,8 +218,7 @@ class FormationKeeper:
         g, sigma = self.gains, ref.sigma
         (rxa, rya), (rvxa, rvya) = ra.pos.tolist(), ra.vel.tolist()
         (rxb, ryb), (rvxb, rvyb) = rb.pos.tolist(), rb.vel.tolist()
-        xa, ya, vxa, vya = float(p_a[0]), float(p_a[1]), float(v_a[0]), float(v_a[1])
-        xb, yb, vxb, vyb = float(p_b[0]), float(p_b[1]), float(v_b[0]), float(v_b[1])
+        (xa, ya), (vxa, vya), (xb, yb), (vxb, vyb) = map(_pair, (p_a, v_a, p_b, v_b))
         d, dd = (xa - xb, ya - yb), (vxa - vxb, vya - vyb)
         corr = link_correction(
             (rxa - rxb, rya - ryb), (rvxa - rvxb, rvya - rvyb), d, dd, self.integral, g, dt
