@@ -9,7 +9,8 @@ platform's published state, and `judge` computes, from ground truth only:
 - link_rms_m / link_worst_m: | |A-B| - L | from engagement to touchdown,
 - touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
 - true_contact_A_s / _B_s, range_at_first_contact_m: each vehicle's first true contact with
-  the ground and U's range at the first of them,
+  the ground and U's range at the first of them; first_down_travel_m / _rise_m: how far
+  the first vehicle down truly moved over the ground and rose off it until the touchdown,
 - link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
   true track of U while the range runs 3..0.15 m, guidance.gate.ApproachWindow, with
   approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
@@ -270,11 +271,20 @@ def judge(f: Flight) -> dict[str, float]:
                 before = [q.vel_ned[2] for q in ss[: k + 1] if q.wall_s >= smp.wall_s - 0.5]
                 out[f"true_descent_{name}_mps"] = float(max(before))
                 out[f"true_contact_{name}_s"] = smp.wall_s - t_eng
-                contacts.append(smp.wall_s)
+                contacts.append((smp.wall_s, i))
                 break
     if contacts:
-        k = int(np.argmin(np.abs(t - min(contacts))))
+        t_first, i_first = min(contacts)
+        k = int(np.argmin(np.abs(t - t_first)))
         out["range_at_first_contact_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
+        # the first vehicle down while the other comes down (to the touchdown event): how
+        # far it truly moved over the ground and rose off it (bridge.terminal.flare_refs)
+        ss = [smp for j, smp in f.truth if j == i_first]
+        stood = [s for s in ss if t_first <= s.wall_s <= (t_td or t_first)]
+        if stood:
+            xy = np.array([s.ned[:2] for s in stood])
+            out["first_down_travel_m"] = float(np.max(np.hypot(*(xy - xy[0]).T)))
+            out["first_down_rise_m"] = float(ss[0].ned[2] - min(s.ned[2] for s in stood))
     if t_td is not None:
         k = int(np.argmin(np.abs(t - t_td)))
         out["t_touchdown_s"] = t_td - t_eng
