@@ -164,12 +164,19 @@ def flare_refs(
     differs by decimetres between the vehicles' frames (their GNSS origins): one common
     reference led by the higher vehicle held the other above its own deck (PX4 SIH: B met
     the ground 3.7 s after A, creeping at 0.04 m/s) or lifted the first one down off it.
-    With both on the deck the common reference is no longer held back."""
+    A vehicle already on the deck is pressed `FLARE_LEAD_M` below itself whatever the
+    common reference: held back for the other, still higher in the common frame, it sent
+    the first one down up again (PX4 SIH: B's target 2-10 cm above its estimate for 1.5 s,
+    PX4 asking a climb, and U 0.22 m off the centre at touchdown: docs/formation.md). With
+    both on the deck the common reference is no longer held back."""
     free = [d for d, c in zip(downs, in_contact, strict=True) if not c]
     if free:
         down_ref = min(down_ref, max(free) + FLARE_LEAD_M)
-    lead_a, lead_b = (d + FLARE_LEAD_M for d in downs)
-    return down_ref, (min(down_ref, lead_a), min(down_ref, lead_b))
+    ref_a, ref_b = (
+        d + FLARE_LEAD_M if c else min(down_ref, d + FLARE_LEAD_M)
+        for d, c in zip(downs, in_contact, strict=True)
+    )
+    return down_ref, (ref_a, ref_b)
 
 
 def deck_hold_target(

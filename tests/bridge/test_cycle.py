@@ -19,6 +19,7 @@ from bridge.mission_config import MissionConfig
 from bridge.terminal import (
     ANGLE_TOL_DEG,
     DECK_MARGIN_M,
+    FLARE_LEAD_M,
     FLARE_M,
     LAND_MPS,
     SOFT_VERTICAL_MPS,
@@ -295,6 +296,27 @@ def test_the_flare_brings_each_vehicle_onto_its_own_deck(decks: tuple[float, flo
     extra = abs(decks[0] - decks[1])
     assert gap <= extra / LAND_MPS + 0.5, (gap, extra)
     assert max(vz) < SOFT_VERTICAL_MPS
+
+
+def test_a_vehicle_on_the_deck_is_pressed_below_itself() -> None:
+    """flare_refs: a vehicle found on the deck is asked FLARE_LEAD_M below itself whatever
+    the common reference (held back for the other, still higher in the common frame, it
+    asked the first one down 2-10 cm above itself on PX4 SIH: bridge.terminal.flare_refs);
+    one in the air at most that far below itself and never below the common reference,
+    which is kept at most that far below the lowest vehicle in the air."""
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        downs = (float(rng.uniform(-1.0, 0.5)), float(rng.uniform(-1.0, 0.5)))
+        contact = (bool(rng.integers(2)), bool(rng.integers(2)))
+        common, refs = flare_refs(float(rng.uniform(-1.5, 0.6)), downs, contact)
+        free = [d for d, c in zip(downs, contact, strict=True) if not c]
+        if free:
+            assert common <= max(free) + FLARE_LEAD_M
+        for d, c, ref in zip(downs, contact, refs, strict=True):
+            if c:
+                assert ref == d + FLARE_LEAD_M
+            else:
+                assert ref <= min(common, d + FLARE_LEAD_M)
 
 
 def test_touchdown_off_the_deck_is_not_a_delivery() -> None:
