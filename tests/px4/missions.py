@@ -10,7 +10,10 @@ platform's published state, and `judge` computes, from ground truth only:
 - touchdown_range_m, touchdown_speed_mps: U against the platform at the touchdown event,
 - true_contact_A_s / _B_s, range_at_first_contact_m: each vehicle's first true contact with
   the ground and U's range at the first of them; first_down_travel_m / _rise_m: how far
-  the first vehicle down truly moved over the ground and rose off it until the touchdown,
+  the first vehicle down truly moved over the ground and rose off it until the touchdown;
+  range_at_true_touchdown_m / speed_at_true_touchdown_mps: U against the platform when the
+  second of them truly touched (the mission judges its touchdown at the deck's altitude
+  as the GNSS altitudes put it),
 - link_angle_err_deg at touchdown, approach_angle_err_deg (stationary: the direction of the
   true track of U while the range runs 3..0.15 m, guidance.gate.ApproachWindow, with
   approach_los_err_deg the true mean LOS while it passes 1.5..0.5 m; maneuvering: U's
@@ -277,6 +280,11 @@ def judge(f: Flight) -> dict[str, float]:
         t_first, i_first = min(contacts)
         k = int(np.argmin(np.abs(t - t_first)))
         out["range_at_first_contact_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
+        if len(contacts) == 2:  # both truly on the ground (the mission's touchdown is
+            # judged at the deck's altitude as GNSS puts it, which can be decimetres up)
+            k = int(np.argmin(np.abs(t - max(contacts)[0])))
+            out["range_at_true_touchdown_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
+            out["speed_at_true_touchdown_mps"] = float(np.hypot(*(U[k, 2:4] - P[k, 2:4])))
         # the first vehicle down while the other comes down (to the touchdown event): how
         # far it truly moved over the ground and rose off it (bridge.terminal.flare_refs)
         ss = [smp for j, smp in f.truth if j == i_first]
