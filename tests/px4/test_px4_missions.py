@@ -53,7 +53,8 @@ def _check_delivered(f, fig: dict[str, float]) -> None:
     deck: the gate refused it and both vehicles confirmed a hold in the air, or landed
     softly off the deck's centre and reported so (OFF_CENTRE_BOUND_M; the test says which).
     Never a touchdown called delivered outside issue 11's 0.1 m on the mission's own
-    estimate, nor outside OFF_CENTRE_BOUND_M on the truth, nor a hold for any other reason,
+    estimate, nor outside OFF_CENTRE_BOUND_M on the truth (at the mission's touchdown and
+    when both truly met the ground, soft at both), nor a hold for any other reason,
     or a formation off its ground-truth bounds. One target is not always met on PX4 SIH: the
     approach angle. Judged over the last 3 m, where the line of sight has converged, the
     GNSS-corrected estimate of U is 3-9 cm off the truth across the track at its start
@@ -75,16 +76,22 @@ def _check_delivered(f, fig: dict[str, float]) -> None:
         return
     assert not s.get("safety"), f"safety hold: {s.get('safety')}"
     assert fig["touchdown_speed_mps"] < 0.2, fig
+    # soft also when both truly met SIH's ground: the mission's touchdown is at the deck's
+    # altitude as the GNSS altitudes put it, in 8 of 12 flights 1.1-1.9 s before that
+    # (docs/formation.md); 0.03-0.10 m/s in four flights
+    assert fig["speed_at_true_touchdown_mps"] < 0.2, fig
     for name in "AB":  # the true descent onto SIH's ground: under the soft vertical limit
         assert fig[f"true_descent_{name}_mps"] < SOFT_VERTICAL_MPS, fig
     if not s.get("delivered") and str(s.get("reason", "")).startswith("landed off the deck"):
         assert fig["touchdown_range_m"] < OFF_CENTRE_BOUND_M, fig  # and reported: not delivered
+        assert fig["range_at_true_touchdown_m"] < OFF_CENTRE_BOUND_M, fig
         print(f"NOT DELIVERED (issue 11): {s['reason']}; true range {fig['touchdown_range_m']}")
         return
     assert s.get("delivered"), s.get("reason")
     est = (s.get("touchdown") or {}).get("range_m")  # the mission's own judgement
     assert est is not None and est < 0.1, s.get("touchdown")
-    assert fig["touchdown_range_m"] < OFF_CENTRE_BOUND_M, fig  # and the truth
+    assert fig["touchdown_range_m"] < OFF_CENTRE_BOUND_M, fig  # and the truth, then
+    assert fig["range_at_true_touchdown_m"] < OFF_CENTRE_BOUND_M, fig  # and on the ground
     if fig["touchdown_range_m"] >= 0.1:  # the estimate's error (issue 11, blocked)
         print(f"DELIVERED ON THE ESTIMATE ({est:.3f} m); true range {fig['touchdown_range_m']}")
     assert abs(fig["approach_angle_err_deg"]) < APPROACH_BOUND_DEG, fig
