@@ -288,11 +288,11 @@ def judge(f: Flight) -> dict[str, float]:
         # the first vehicle down while the other comes down (to the touchdown event): how
         # far it truly moved over the ground and rose off it (bridge.terminal.flare_refs)
         ss = [smp for j, smp in f.truth if j == i_first]
-        stood = [s for s in ss if t_first <= s.wall_s <= (t_td or t_first)]
+        stood = [q for q in ss if t_first <= q.wall_s <= (t_td or t_first)]
         if stood:
-            xy = np.array([s.ned[:2] for s in stood])
+            xy = np.array([q.ned[:2] for q in stood])
             out["first_down_travel_m"] = float(np.max(np.hypot(*(xy - xy[0]).T)))
-            out["first_down_rise_m"] = float(ss[0].ned[2] - min(s.ned[2] for s in stood))
+            out["first_down_rise_m"] = float(ss[0].ned[2] - min(q.ned[2] for q in stood))
     if t_td is not None:
         k = int(np.argmin(np.abs(t - t_td)))
         out["t_touchdown_s"] = t_td - t_eng
