@@ -205,6 +205,11 @@ def _wrap_deg(x: float) -> float:
     return (x + 180.0) % 360.0 - 180.0
 
 
+def _off(U: np.ndarray, P: np.ndarray, k: int) -> tuple[float, float]:
+    """U against the platform at sample k: horizontal range and relative speed."""
+    return float(np.hypot(*(U[k, :2] - P[k, :2]))), float(np.hypot(*(U[k, 2:4] - P[k, 2:4])))
+
+
 def judge(f: Flight) -> dict[str, float]:
     """The flight's figures on ground truth (module docstring)."""
     case, ev = f.case, f.outcome.summary["events"]
@@ -279,12 +284,12 @@ def judge(f: Flight) -> dict[str, float]:
     if contacts:
         t_first, i_first = min(contacts)
         k = int(np.argmin(np.abs(t - t_first)))
-        out["range_at_first_contact_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
+        out["range_at_first_contact_m"] = _off(U, P, k)[0]
         if len(contacts) == 2:  # both truly on the ground (the mission's touchdown is
             # judged at the deck's altitude as GNSS puts it, which can be decimetres up)
             k = int(np.argmin(np.abs(t - max(contacts)[0])))
-            out["range_at_true_touchdown_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
-            out["speed_at_true_touchdown_mps"] = float(np.hypot(*(U[k, 2:4] - P[k, 2:4])))
+            r, v = _off(U, P, k)
+            out["range_at_true_touchdown_m"], out["speed_at_true_touchdown_mps"] = r, v
         # the first vehicle down while the other comes down (to the touchdown event): how
         # far it truly moved over the ground and rose off it (bridge.terminal.flare_refs)
         ss = [smp for j, smp in f.truth if j == i_first]
@@ -296,8 +301,7 @@ def judge(f: Flight) -> dict[str, float]:
     if t_td is not None:
         k = int(np.argmin(np.abs(t - t_td)))
         out["t_touchdown_s"] = t_td - t_eng
-        out["touchdown_range_m"] = float(np.hypot(*(U[k, :2] - P[k, :2])))
-        out["touchdown_speed_mps"] = float(np.hypot(*(U[k, 2:4] - P[k, 2:4])))
+        out["touchdown_range_m"], out["touchdown_speed_mps"] = _off(U, P, k)
         xi = math.degrees(math.atan2(d[k, 1], d[k, 0]))
         out["link_angle_err_deg"] = _wrap_deg(xi - math.degrees(case.link.xi_d))
     return out
